@@ -1,0 +1,3 @@
+//! Command-line front ends. They parse, call the library and print; no physics here.
+pub mod analytical;
+pub mod bench;

@@ -1,0 +1,1 @@
+//! The discrete element engine (spec §1–§4.2).

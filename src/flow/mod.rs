@@ -1,0 +1,1 @@
+//! Darcy flow on a cylindrical grid and its coupling quantities (spec §6).

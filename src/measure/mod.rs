@@ -1,0 +1,1 @@
+//! Measurement spheres (spec §5): count, porosity, stress, strain rate, coordination.
