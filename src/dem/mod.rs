@@ -1,1 +1,59 @@
-//! The discrete element engine (spec §1–§4.2).
+//! The discrete element engine (spec §1–§4.2): balls with linear frictional contacts,
+//! parallel bonds that break in tension or shear, rigid walls with servo control, PFC local
+//! damping and the centred-difference time integration.
+//!
+//! [`Simulation`] holds the whole state and is advanced by [`Simulation::step`], whose named
+//! stages follow PFC's cycle (paper §2.1). Results are bitwise identical for any number of
+//! threads: per-pair forces are computed in parallel and then summed per ball in ascending
+//! order of the partner's id.
+
+pub mod bond;
+pub mod contact;
+pub mod neighbours;
+pub mod params;
+pub mod particles;
+mod sim;
+mod state;
+mod timestep;
+pub mod wall;
+
+pub use bond::{Bond, BreakEvent, BreakMode};
+pub use params::{BallMaterial, BondMaterial, DemParams, Stiffness};
+pub use particles::Particles;
+pub use sim::{ContactSample, EquilibriumRatio, Simulation, StageTimes, WallContactSample};
+pub use state::FORMAT_VERSION;
+pub use wall::{box_walls, Servo, Wall, WallArea, WallShape};
+
+/// Errors of the DEM engine. Each names the offending field or where the run failed.
+#[derive(Debug, thiserror::Error)]
+pub enum DemError {
+    #[error("invalid {field}: {message}")]
+    Invalid { field: String, message: String },
+    #[error(
+        "the run went unstable at step {step} (t = {time:.6e} s): ball id {id} at \
+         ({:.6e}, {:.6e}, {:.6e}) m has speed {speed:.3e} m/s; reduce the time step",
+        position[0], position[1], position[2]
+    )]
+    Unstable {
+        step: u64,
+        time: f64,
+        id: u64,
+        position: [f64; 3],
+        speed: f64,
+    },
+    #[error("time step {dt:.3e} s is above the critical time step {critical:.3e} s")]
+    TimestepTooLarge { dt: f64, critical: f64 },
+    #[error("state file: {0}")]
+    Format(String),
+    #[error("{0}")]
+    Io(#[from] std::io::Error),
+}
+
+impl DemError {
+    pub(crate) fn invalid(field: &str, value: f64, allowed: &str) -> Self {
+        DemError::Invalid {
+            field: field.to_string(),
+            message: format!("got {value}, allowed {allowed}"),
+        }
+    }
+}

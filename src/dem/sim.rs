@@ -1,0 +1,1076 @@
+//! The simulation state and its one `step()` (DESIGN "The step").
+
+use std::collections::HashSet;
+use std::time::Instant;
+
+use glam::DVec3;
+use rand::{Rng, SeedableRng};
+use rand_pcg::Pcg64;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use super::bond::{Bond, BreakEvent, BreakMode, BROKE_SHEAR, BROKE_TENSION, GONE, INTACT};
+use super::contact::{linear_force, pair_geometry, series, LinearParams};
+use super::neighbours::{build_pairs, spatial_order, Incidence, NeighbourScratch, Pair, PairOut};
+use super::params::{positive, BallMaterial, BondMaterial, DemParams};
+use super::particles::Particles;
+use super::wall::{wall_area, Wall};
+use super::DemError;
+
+/// Seconds spent in each stage of `step()`, accumulated since the last reset.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct StageTimes {
+    pub neighbours: f64,
+    pub contacts: f64,
+    pub bonds: f64,
+    pub walls: f64,
+    pub gather: f64,
+    pub body_forces: f64,
+    pub motion: f64,
+}
+
+impl StageTimes {
+    pub fn total(&self) -> f64 {
+        self.neighbours
+            + self.contacts
+            + self.bonds
+            + self.walls
+            + self.gather
+            + self.body_forces
+            + self.motion
+    }
+    /// (name, seconds) pairs, in stage order.
+    pub fn named(&self) -> [(&'static str, f64); 7] {
+        [
+            ("neighbours", self.neighbours),
+            ("contacts", self.contacts),
+            ("bonds", self.bonds),
+            ("walls", self.walls),
+            ("gather", self.gather),
+            ("body_forces", self.body_forces),
+            ("motion", self.motion),
+        ]
+    }
+}
+
+/// Ratio of unbalanced to contact force (spec §4.3).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EquilibriumRatio {
+    /// Mean unbalanced force / mean contact force; the paper's criterion is < 0.01.
+    pub mean: f64,
+    /// Maximum unbalanced force / mean contact force, as PFC also offers.
+    pub max: f64,
+}
+
+/// One ball–ball contact or bond as seen by measurement: total (linear + bond) force.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ContactSample {
+    pub a: u32,
+    pub b: u32,
+    pub point: DVec3,
+    /// Force on ball b; ball a gets the opposite.
+    pub force_on_b: DVec3,
+}
+
+/// One ball–wall contact as seen by measurement.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct WallContactSample {
+    pub ball: u32,
+    pub wall: u32,
+    pub point: DVec3,
+    pub force_on_ball: DVec3,
+}
+
+/// Buffers rebuilt from the state; never saved.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct Scratch {
+    pub(crate) pair_out: Vec<PairOut>,
+    pub(crate) bond_out: Vec<PairOut>,
+    pub(crate) pair_inc: Incidence,
+    pub(crate) bond_inc: Incidence,
+    pub(crate) nbr: NeighbourScratch,
+    pub(crate) new_pairs: Vec<Pair>,
+    pub(crate) areas: Vec<f64>,
+    pub(crate) bond_inc_dirty: bool,
+    pub(crate) contacts: usize,
+}
+
+/// The whole DEM state: balls, pairs with contact history, bonds, walls, time and RNG.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Simulation {
+    pub particles: Particles,
+    pub walls: Vec<Wall>,
+    pub bonds: Vec<Bond>,
+    pub params: DemParams,
+    /// Time step (s), kept constant until changed by the caller.
+    pub dt: f64,
+    /// Simulated time (s).
+    pub time: f64,
+    /// Steps taken.
+    pub step: u64,
+    /// Every bond that ended, in order. The caller may drain it.
+    pub breaks: Vec<BreakEvent>,
+    /// Bonds broken so far in tension, shear and by removal.
+    pub broken: [u64; 3],
+    pub(crate) pairs: Vec<Pair>,
+    pub(crate) pos_at_rebuild: Vec<DVec3>,
+    pub(crate) needs_rebuild: bool,
+    pub(crate) next_id: u64,
+    pub(crate) rng: Pcg64,
+    #[serde(skip)]
+    pub(crate) scratch: Scratch,
+    /// Stage timers (not saved).
+    #[serde(skip)]
+    pub times: StageTimes,
+}
+
+impl Simulation {
+    /// An empty simulation. `seed` drives every random choice the engine makes (bonding).
+    pub fn new(params: DemParams, seed: u64) -> Result<Self, DemError> {
+        params.validate()?;
+        Ok(Self {
+            particles: Particles::default(),
+            walls: Vec::new(),
+            bonds: Vec::new(),
+            params,
+            dt: 0.0,
+            time: 0.0,
+            step: 0,
+            breaks: Vec::new(),
+            broken: [0; 3],
+            pairs: Vec::new(),
+            pos_at_rebuild: Vec::new(),
+            needs_rebuild: true,
+            next_id: 0,
+            rng: Pcg64::seed_from_u64(seed),
+            scratch: Scratch::default(),
+            times: StageTimes::default(),
+        })
+    }
+
+    /// Adds a ball at rest and returns its id.
+    pub fn add_ball(
+        &mut self,
+        pos: DVec3,
+        radius: f64,
+        mat: &BallMaterial,
+    ) -> Result<u64, DemError> {
+        positive("ball.radius", radius)?;
+        if !pos.is_finite() {
+            return Err(DemError::Invalid {
+                field: "ball.position".into(),
+                message: format!("must be finite, got {pos}"),
+            });
+        }
+        mat.validate()?;
+        let (kn, ks) = mat.stiffness.ball(radius);
+        let id = self.next_id;
+        self.next_id += 1;
+        self.particles
+            .push(id, pos, radius, mat.density, kn, ks, mat.friction);
+        self.pos_at_rebuild.push(pos);
+        self.needs_rebuild = true;
+        Ok(id)
+    }
+
+    /// Adds a wall and returns its index.
+    pub fn add_wall(&mut self, wall: Wall) -> usize {
+        self.walls.push(wall);
+        self.needs_rebuild = true;
+        self.walls.len() - 1
+    }
+
+    /// The engine's random number generator (seeded, portable, saved with the state).
+    pub fn rng(&mut self) -> &mut Pcg64 {
+        &mut self.rng
+    }
+
+    /// Sets the time step; refuses one above the critical time step (spec §3).
+    pub fn set_timestep(&mut self, dt: f64) -> Result<(), DemError> {
+        positive("dt", dt)?;
+        self.ensure_lists();
+        let critical = self.critical_timestep();
+        if dt > critical {
+            return Err(DemError::TimestepTooLarge { dt, critical });
+        }
+        self.dt = dt;
+        Ok(())
+    }
+
+    /// Sets the time step without the stability check (tests of instability use it).
+    pub fn set_timestep_unchecked(&mut self, dt: f64) {
+        self.dt = dt;
+    }
+
+    /// Recomputes the time step as `safety × critical` (spec §3) and returns it.
+    pub fn update_timestep(&mut self) -> f64 {
+        self.ensure_lists();
+        self.dt = self.params.timestep_safety * self.critical_timestep();
+        self.dt
+    }
+
+    /// Number of ball–ball pairs in contact (U ≥ 0) in the last step.
+    pub fn contact_count(&self) -> usize {
+        self.scratch.contacts
+    }
+
+    /// Number of intact bonds.
+    pub fn intact_bond_count(&self) -> usize {
+        self.bonds.iter().filter(|b| b.is_intact()).count()
+    }
+
+    /// Listed pairs (the Verlet list with contact history).
+    pub fn pairs(&self) -> &[Pair] {
+        &self.pairs
+    }
+
+    /// Index of the ball with the given id, if it exists (linear search).
+    pub fn index_of(&self, id: u64) -> Option<usize> {
+        self.particles.id.iter().position(|&i| i == id)
+    }
+
+    /// Makes sure the neighbour list and incidences match the current balls.
+    pub(crate) fn ensure_lists(&mut self) {
+        if self.needs_rebuild || self.pairs_incidence_stale() {
+            self.rebuild();
+        }
+        if self.scratch.bond_inc_dirty
+            || self.scratch.bond_inc.start.len() != self.particles.len() + 1
+        {
+            self.rebuild_bond_incidence();
+        }
+    }
+
+    fn pairs_incidence_stale(&self) -> bool {
+        self.scratch.pair_inc.start.len() != self.particles.len() + 1
+            || self.scratch.pair_out.len() != self.pairs.len()
+    }
+
+    /// Stage 1: rebuild the Verlet list (keeping shear history) and the wall candidates.
+    pub(crate) fn rebuild(&mut self) {
+        let skin = self.params.skin;
+        build_pairs(
+            &self.particles,
+            skin,
+            &self.pairs,
+            &mut self.scratch.nbr,
+            &mut self.scratch.new_pairs,
+        );
+        std::mem::swap(&mut self.pairs, &mut self.scratch.new_pairs);
+        self.rebuild_pair_incidence();
+        if self.bonds.iter().any(|b| b.state == GONE) {
+            self.bonds.retain(|b| b.state != GONE);
+            self.scratch.bond_inc_dirty = true;
+        }
+        if self.scratch.bond_inc_dirty {
+            self.rebuild_bond_incidence();
+        }
+        let parts = &self.particles;
+        self.walls.par_iter_mut().for_each(|w| {
+            w.candidates.clear();
+            for i in 0..parts.len() {
+                if w.gap(parts.pos[i], parts.radius[i]).0 < skin {
+                    w.candidates.push(i as u32);
+                }
+            }
+            w.cand_force.clear();
+            w.cand_force.resize(w.candidates.len(), 0.0);
+            w.moved = 0.0;
+        });
+        self.pos_at_rebuild.clear();
+        self.pos_at_rebuild.extend_from_slice(&self.particles.pos);
+        self.needs_rebuild = false;
+    }
+
+    pub(crate) fn rebuild_pair_incidence(&mut self) {
+        let n = self.particles.len();
+        let pairs = &self.pairs;
+        self.scratch
+            .pair_inc
+            .build(n, pairs.iter().map(|p| (p.a, p.b)), &self.particles.id);
+        self.scratch.pair_out.clear();
+        self.scratch
+            .pair_out
+            .resize(pairs.len(), PairOut::default());
+    }
+
+    pub(crate) fn rebuild_bond_incidence(&mut self) {
+        let n = self.particles.len();
+        let bonds = &self.bonds;
+        self.scratch
+            .bond_inc
+            .build(n, bonds.iter().map(|b| (b.a, b.b)), &self.particles.id);
+        self.scratch.bond_out.clear();
+        self.scratch
+            .bond_out
+            .resize(bonds.len(), PairOut::default());
+        self.scratch.bond_inc_dirty = false;
+    }
+
+    /// Advances the state by one time step.
+    ///
+    /// Stages (DESIGN "The step"): 1 neighbours, 2 contacts, 3 bonds, 4 walls, 5 gather,
+    /// 6 body forces, 7 damping + motion, then the walls move. Fails, leaving the state
+    /// as it was at the failure, when a ball's speed becomes non-finite or exceeds
+    /// `params.max_speed`.
+    pub fn step(&mut self) -> Result<(), DemError> {
+        if self.dt.is_nan() || self.dt <= 0.0 {
+            return Err(DemError::Invalid {
+                field: "dt".into(),
+                message: "set a time step before stepping (set_timestep or update_timestep)".into(),
+            });
+        }
+        let mut clock = Instant::now();
+        let mut lap = |slot: &mut f64| {
+            let now = Instant::now();
+            *slot += (now - clock).as_secs_f64();
+            clock = now;
+        };
+
+        // 1. neighbours
+        self.ensure_lists();
+        lap(&mut self.times.neighbours);
+
+        // 2. contacts
+        self.scratch.contacts = contact_stage(
+            &self.particles,
+            &mut self.pairs,
+            &mut self.scratch.pair_out,
+            &self.params,
+            self.dt,
+        );
+        lap(&mut self.times.contacts);
+
+        // 3. bonds
+        let newly_broken = bond_stage(
+            &self.particles,
+            &mut self.bonds,
+            &mut self.scratch.bond_out,
+            self.dt,
+        );
+        if newly_broken > 0 {
+            self.log_breaks();
+        }
+        lap(&mut self.times.bonds);
+
+        // 4. walls: ball–wall forces and measured stress
+        self.scratch.areas.clear();
+        for w in 0..self.walls.len() {
+            let a = wall_area(&self.walls, w);
+            self.scratch.areas.push(a);
+        }
+        wall_stage(&self.particles, &mut self.walls, &self.scratch.areas);
+        lap(&mut self.times.walls);
+
+        // 5. gather per ball in partner-id order, then wall forces in wall order
+        gather_stage(
+            &mut self.particles,
+            &self.scratch.pair_inc,
+            &self.scratch.pair_out,
+            &self.scratch.bond_inc,
+            &self.scratch.bond_out,
+        );
+        for w in &self.walls {
+            for (&i, &f) in w.candidates.iter().zip(&w.cand_force) {
+                if f != 0.0 {
+                    let dir = w.gap(self.particles.pos[i as usize], 0.0).1;
+                    self.particles.force[i as usize] += dir * f;
+                }
+            }
+        }
+        lap(&mut self.times.gather);
+
+        // 6. body forces (seepage from outside) and gravity
+        let g = self.params.gravity;
+        let p = &mut self.particles;
+        p.force
+            .par_iter_mut()
+            .zip(p.body_force.par_iter())
+            .zip(p.true_mass.par_iter())
+            .with_min_len(4096)
+            .for_each(|((f, &b), &m)| *f += b + g * m);
+        lap(&mut self.times.body_forces);
+
+        // 7. local damping and leap-frog motion
+        let report = motion_stage(
+            &mut self.particles,
+            &self.pos_at_rebuild,
+            self.params.local_damping,
+            self.dt,
+            self.params.max_speed,
+        );
+        if let Some(i) = report.bad {
+            return Err(DemError::Unstable {
+                step: self.step,
+                time: self.time,
+                id: self.particles.id[i],
+                position: self.particles.pos[i].to_array(),
+                speed: self.particles.vel[i].length(),
+            });
+        }
+        let half = 0.5 * self.params.skin;
+        if report.max_disp2 > half * half {
+            self.needs_rebuild = true;
+        }
+        self.move_walls();
+        if self.walls.iter().any(|w| w.moved > half) {
+            self.needs_rebuild = true;
+        }
+        lap(&mut self.times.motion);
+
+        self.time += self.dt;
+        self.step += 1;
+        Ok(())
+    }
+
+    /// Runs `n` steps.
+    pub fn run(&mut self, n: u64) -> Result<(), DemError> {
+        for _ in 0..n {
+            self.step()?;
+        }
+        Ok(())
+    }
+
+    /// Servo control (spec §4.2) or set speed, then move each wall.
+    fn move_walls(&mut self) {
+        let dt = self.dt;
+        for (w, &area) in self.walls.iter_mut().zip(&self.scratch.areas) {
+            let v = match w.servo {
+                Some(s) => {
+                    let v = if w.contacts == 0 || w.mean_stiffness <= 0.0 {
+                        s.max_speed
+                    } else {
+                        let gain =
+                            s.relaxation * area / (w.mean_stiffness * w.contacts as f64 * dt);
+                        gain * (s.target - w.stress)
+                    };
+                    v.clamp(-s.max_speed, s.max_speed)
+                }
+                None => w.velocity,
+            };
+            if v != 0.0 {
+                w.advance(v * dt);
+            }
+        }
+    }
+
+    fn log_breaks(&mut self) {
+        let parts = &self.particles;
+        for bd in self.bonds.iter_mut() {
+            let mode = match bd.state {
+                BROKE_TENSION => BreakMode::Tension,
+                BROKE_SHEAR => BreakMode::Shear,
+                _ => continue,
+            };
+            let (a, b) = (bd.a as usize, bd.b as usize);
+            self.breaks.push(BreakEvent {
+                time: self.time,
+                step: self.step,
+                point: contact_point(parts, a, b),
+                id_a: parts.id[a],
+                id_b: parts.id[b],
+                mode,
+            });
+            self.broken[if mode == BreakMode::Tension { 0 } else { 1 }] += 1;
+            bd.state = GONE;
+        }
+    }
+
+    /// Installs a parallel bond between balls `ia` and `ib` (indices) with radius multiplier
+    /// `multiplier` (spec §2.1), stress-free (P&C's zero reference state).
+    pub fn install_bond(
+        &mut self,
+        ia: usize,
+        ib: usize,
+        multiplier: f64,
+        mat: &BondMaterial,
+    ) -> Result<(), DemError> {
+        mat.validate()?;
+        positive("bond.radius_multiplier", multiplier)?;
+        let n = self.particles.len();
+        if ia >= n || ib >= n || ia == ib {
+            return Err(DemError::Invalid {
+                field: "bond.balls".into(),
+                message: format!("indices {ia}, {ib} must be distinct and below {n}"),
+            });
+        }
+        let p = &self.particles;
+        let (a, b) = if p.id[ia] < p.id[ib] {
+            (ia, ib)
+        } else {
+            (ib, ia)
+        };
+        let (ra, rb) = (p.radius[a], p.radius[b]);
+        let kn = mat.modulus / (ra + rb);
+        self.bonds.push(Bond {
+            a: a as u32,
+            b: b as u32,
+            radius: multiplier * ra.min(rb),
+            kn,
+            ks: mat.stiffness_ratio * kn,
+            sigma_c: mat.tensile_strength,
+            tau_c: mat.shear_strength,
+            fn_: 0.0,
+            fs: DVec3::ZERO,
+            mt: DVec3::ZERO,
+            mb: DVec3::ZERO,
+            state: INTACT,
+        });
+        self.scratch.bond_inc_dirty = true;
+        Ok(())
+    }
+
+    /// Bonds exactly `round(fraction × N)` of the N ball–ball contacts with a gap of at most
+    /// `gap_tolerance` (m) that are not bonded yet, chosen uniformly at random with the
+    /// engine's seeded RNG; each bond's radius multiplier is drawn from U(λ_min, λ_max)
+    /// (spec §2.4–§2.5). Returns the number of bonds installed.
+    pub fn bond_random_contacts(
+        &mut self,
+        fraction: f64,
+        multiplier: (f64, f64),
+        gap_tolerance: f64,
+        mat: &BondMaterial,
+    ) -> Result<usize, DemError> {
+        if !(0.0..=1.0).contains(&fraction) {
+            return Err(DemError::invalid("bond_fraction", fraction, "[0, 1]"));
+        }
+        let (lmin, lmax) = multiplier;
+        if !(lmin > 0.0 && lmin <= lmax && lmax.is_finite()) {
+            return Err(DemError::Invalid {
+                field: "bond.radius_multiplier".into(),
+                message: format!("range [{lmin}, {lmax}] must satisfy 0 < min <= max"),
+            });
+        }
+        mat.validate()?;
+        self.ensure_lists();
+        let bonded: HashSet<(u32, u32)> = self
+            .bonds
+            .iter()
+            .filter(|b| b.is_intact())
+            .map(|b| (b.a, b.b))
+            .collect();
+        let p = &self.particles;
+        let mut cands: Vec<(u32, u32)> = self
+            .pairs
+            .iter()
+            .filter(|q| {
+                let (a, b) = (q.a as usize, q.b as usize);
+                (p.pos[b] - p.pos[a]).length() - p.radius[a] - p.radius[b] <= gap_tolerance
+                    && !bonded.contains(&(q.a, q.b))
+            })
+            .map(|q| (q.a, q.b))
+            .collect();
+        let k = (fraction * cands.len() as f64).round() as usize;
+        // Partial Fisher–Yates: the first k entries become a uniform random subset.
+        for i in 0..k {
+            let j = self.rng.gen_range(i..cands.len());
+            cands.swap(i, j);
+        }
+        for &(a, b) in &cands[..k] {
+            let lambda = if lmax > lmin {
+                self.rng.gen_range(lmin..lmax)
+            } else {
+                lmin
+            };
+            self.install_bond(a as usize, b as usize, lambda, mat)?;
+        }
+        Ok(k)
+    }
+
+    /// Deletes the balls with `remove[i] == true`. Their intact bonds are logged as
+    /// `removal`; the contact and bond history of the other balls is untouched.
+    /// Returns the physical mass removed (kg).
+    pub fn delete_balls(&mut self, remove: &[bool]) -> Result<f64, DemError> {
+        let n = self.particles.len();
+        if remove.len() != n {
+            return Err(DemError::Invalid {
+                field: "delete mask".into(),
+                message: format!("has {} entries for {n} balls", remove.len()),
+            });
+        }
+        let mut new_index = vec![u32::MAX; n];
+        let mut k = 0u32;
+        let mut mass = 0.0;
+        for i in 0..n {
+            if remove[i] {
+                mass += self.particles.true_mass[i];
+            } else {
+                new_index[i] = k;
+                k += 1;
+            }
+        }
+        if k as usize == n {
+            return Ok(0.0);
+        }
+        let parts = &self.particles;
+        for bd in &self.bonds {
+            if bd.is_intact() && (remove[bd.a as usize] || remove[bd.b as usize]) {
+                self.breaks.push(BreakEvent {
+                    time: self.time,
+                    step: self.step,
+                    point: contact_point(parts, bd.a as usize, bd.b as usize),
+                    id_a: parts.id[bd.a as usize],
+                    id_b: parts.id[bd.b as usize],
+                    mode: BreakMode::Removal,
+                });
+                self.broken[2] += 1;
+            }
+        }
+        self.bonds
+            .retain(|b| b.is_intact() && !remove[b.a as usize] && !remove[b.b as usize]);
+        for b in &mut self.bonds {
+            b.a = new_index[b.a as usize];
+            b.b = new_index[b.b as usize];
+        }
+        // The index map is monotone, so the pair list stays sorted by key.
+        self.pairs
+            .retain(|q| !remove[q.a as usize] && !remove[q.b as usize]);
+        for q in &mut self.pairs {
+            q.a = new_index[q.a as usize];
+            q.b = new_index[q.b as usize];
+        }
+        let keep: Vec<bool> = remove.iter().map(|&r| !r).collect();
+        self.particles.retain(&keep);
+        self.scratch.bond_inc_dirty = true;
+        self.rebuild();
+        Ok(mass)
+    }
+
+    /// Reorders the balls in memory along a space-filling curve for cache locality.
+    /// Ids, history and results are unchanged: sums follow ids, not indices.
+    pub fn reorder_spatially(&mut self) {
+        let order = spatial_order(&self.particles);
+        let mut new_index = vec![0u32; order.len()];
+        for (k, &o) in order.iter().enumerate() {
+            new_index[o as usize] = k as u32;
+        }
+        self.particles.permute(&order);
+        for q in &mut self.pairs {
+            q.a = new_index[q.a as usize];
+            q.b = new_index[q.b as usize];
+        }
+        self.pairs.sort_unstable_by_key(|q| q.key());
+        for b in &mut self.bonds {
+            b.a = new_index[b.a as usize];
+            b.b = new_index[b.b as usize];
+        }
+        self.scratch.bond_inc_dirty = true;
+        self.rebuild();
+    }
+
+    /// Mean and maximum unbalanced force over the mean contact force (spec §4.3), from the
+    /// last step's forces.
+    pub fn equilibrium_ratio(&self) -> EquilibriumRatio {
+        let p = &self.particles;
+        let n = p.len().max(1) as f64;
+        let (mut sum_u, mut max_u) = (0.0, 0.0f64);
+        for f in &p.force {
+            let l = f.length();
+            sum_u += l;
+            max_u = max_u.max(l);
+        }
+        let (mut sum_c, mut nc) = (0.0, 0usize);
+        for o in self.scratch.pair_out.iter().chain(&self.scratch.bond_out) {
+            let l = o.f.length();
+            if l > 0.0 {
+                sum_c += l;
+                nc += 1;
+            }
+        }
+        for w in &self.walls {
+            for &f in &w.cand_force {
+                if f > 0.0 {
+                    sum_c += f;
+                    nc += 1;
+                }
+            }
+        }
+        if nc == 0 || sum_c == 0.0 {
+            return EquilibriumRatio {
+                mean: if sum_u == 0.0 { 0.0 } else { f64::INFINITY },
+                max: if max_u == 0.0 { 0.0 } else { f64::INFINITY },
+            };
+        }
+        let mean_c = sum_c / nc as f64;
+        EquilibriumRatio {
+            mean: sum_u / n / mean_c,
+            max: max_u / mean_c,
+        }
+    }
+
+    /// Ball–ball contacts and bonds with their total force from the last step: one sample
+    /// per touching or bonded pair (linear and bond forces of the same pair added).
+    pub fn contact_samples(&self) -> Vec<ContactSample> {
+        let p = &self.particles;
+        let mut bond_of = std::collections::HashMap::new();
+        for (k, b) in self.bonds.iter().enumerate() {
+            if b.is_intact() {
+                bond_of.insert((b.a, b.b), k);
+            }
+        }
+        let mut out = Vec::new();
+        let mut used = vec![false; self.bonds.len()];
+        for (q, o) in self.pairs.iter().zip(&self.scratch.pair_out) {
+            let bk = bond_of.get(&(q.a, q.b)).copied();
+            let touching = o.f != DVec3::ZERO
+                || (p.pos[q.b as usize] - p.pos[q.a as usize]).length()
+                    < p.radius[q.a as usize] + p.radius[q.b as usize];
+            if !touching && bk.is_none() {
+                continue;
+            }
+            let mut f = o.f;
+            if let Some(k) = bk {
+                f += self.scratch.bond_out.get(k).map_or(DVec3::ZERO, |b| b.f);
+                used[k] = true;
+            }
+            out.push(ContactSample {
+                a: q.a,
+                b: q.b,
+                point: contact_point(p, q.a as usize, q.b as usize),
+                force_on_b: f,
+            });
+        }
+        for (k, b) in self.bonds.iter().enumerate() {
+            if b.is_intact() && !used[k] {
+                out.push(ContactSample {
+                    a: b.a,
+                    b: b.b,
+                    point: contact_point(p, b.a as usize, b.b as usize),
+                    force_on_b: self.scratch.bond_out.get(k).map_or(DVec3::ZERO, |o| o.f),
+                });
+            }
+        }
+        out
+    }
+
+    /// Ball–wall contacts with their force from the last step.
+    pub fn wall_contact_samples(&self) -> Vec<WallContactSample> {
+        let p = &self.particles;
+        let mut out = Vec::new();
+        for (wi, w) in self.walls.iter().enumerate() {
+            for (&i, &f) in w.candidates.iter().zip(&w.cand_force) {
+                if f > 0.0 {
+                    let (gap, dir) = w.gap(p.pos[i as usize], p.radius[i as usize]);
+                    out.push(WallContactSample {
+                        ball: i,
+                        wall: wi as u32,
+                        point: p.pos[i as usize] - dir * (p.radius[i as usize] + 0.5 * gap),
+                        force_on_ball: dir * f,
+                    });
+                }
+            }
+        }
+        out
+    }
+
+    /// Number of intact bonds of each ball.
+    pub fn bond_counts(&self) -> Vec<u32> {
+        let mut c = vec![0u32; self.particles.len()];
+        for b in self.bonds.iter().filter(|b| b.is_intact()) {
+            c[b.a as usize] += 1;
+            c[b.b as usize] += 1;
+        }
+        c
+    }
+
+    /// A 64-bit FNV-1a hash of ids, positions, velocities, spins and bond states: equal
+    /// hashes mean (with overwhelming likelihood) bit-identical states.
+    pub fn state_hash(&self) -> u64 {
+        let mut h = Fnv::default();
+        let p = &self.particles;
+        for i in 0..p.len() {
+            h.u64(p.id[i]);
+            h.v(p.pos[i]);
+            h.v(p.vel[i]);
+            h.v(p.omega[i]);
+        }
+        for b in &self.bonds {
+            h.u64(b.a as u64 | ((b.b as u64) << 32));
+            h.u64(b.state as u64);
+            h.f(b.fn_);
+            h.v(b.fs);
+            h.v(b.mt);
+            h.v(b.mb);
+        }
+        for q in &self.pairs {
+            h.v(q.fs);
+        }
+        for w in &self.walls {
+            if let super::wall::WallShape::Plane { point, .. } = w.shape {
+                h.v(point);
+            }
+            if let super::wall::WallShape::Cylinder { radius, .. } = w.shape {
+                h.f(radius);
+            }
+        }
+        h.f(self.time);
+        h.0
+    }
+}
+
+#[derive(Clone, Copy)]
+struct Fnv(u64);
+impl Default for Fnv {
+    fn default() -> Self {
+        Fnv(0xcbf29ce484222325)
+    }
+}
+impl Fnv {
+    fn u64(&mut self, x: u64) {
+        for byte in x.to_le_bytes() {
+            self.0 ^= byte as u64;
+            self.0 = self.0.wrapping_mul(0x100000001b3);
+        }
+    }
+    fn f(&mut self, x: f64) {
+        self.u64(x.to_bits())
+    }
+    fn v(&mut self, x: DVec3) {
+        self.f(x.x);
+        self.f(x.y);
+        self.f(x.z);
+    }
+}
+
+/// Contact point of balls a and b as in spec §1.2 (also for separated bonded balls).
+pub(crate) fn contact_point(p: &Particles, a: usize, b: usize) -> DVec3 {
+    let d = p.pos[b] - p.pos[a];
+    let dist = d.length();
+    if dist == 0.0 {
+        return p.pos[a];
+    }
+    let n = d / dist;
+    let u = p.radius[a] + p.radius[b] - dist;
+    p.pos[a] + n * (p.radius[a] - 0.5 * u)
+}
+
+/// Stage 2: linear contact forces per pair, in parallel. Returns the number of touching pairs.
+fn contact_stage(
+    p: &Particles,
+    pairs: &mut [Pair],
+    out: &mut [PairOut],
+    params: &DemParams,
+    dt: f64,
+) -> usize {
+    let (bn, bs) = (params.viscous_normal, params.viscous_shear);
+    pairs
+        .par_iter_mut()
+        .zip(out.par_iter_mut())
+        .with_min_len(2048)
+        .map(|(q, o)| {
+            let (a, b) = (q.a as usize, q.b as usize);
+            let (xa, xb) = (p.pos[a], p.pos[b]);
+            let (ra, rb) = (p.radius[a], p.radius[b]);
+            let d = xb - xa;
+            let dist2 = d.length_squared();
+            let rsum = ra + rb;
+            if dist2 >= rsum * rsum || dist2 == 0.0 {
+                q.fs = DVec3::ZERO;
+                *o = PairOut::default();
+                return 0usize;
+            }
+            let dist = dist2.sqrt();
+            let g = pair_geometry(
+                xa, xb, d, dist, ra, rb, p.vel[a], p.vel[b], p.omega[a], p.omega[b],
+            );
+            let kn = series(p.kn[a], p.kn[b]);
+            let ks = series(p.ks[a], p.ks[b]);
+            let (cn, cs) = if bn > 0.0 || bs > 0.0 {
+                let meff = p.mass[a] * p.mass[b] / (p.mass[a] + p.mass[b]);
+                (2.0 * bn * (meff * kn).sqrt(), 2.0 * bs * (meff * ks).sqrt())
+            } else {
+                (0.0, 0.0)
+            };
+            let lp = LinearParams {
+                kn,
+                ks,
+                mu: p.friction[a].min(p.friction[b]),
+                cn,
+                cs,
+            };
+            let f = linear_force(&mut q.fs, &g, &lp, dt);
+            *o = PairOut {
+                f,
+                ta: (g.point - xa).cross(-f),
+                tb: (g.point - xb).cross(f),
+            };
+            1
+        })
+        .sum()
+}
+
+/// Stage 3: parallel-bond forces and moments, in parallel. Returns how many broke.
+fn bond_stage(p: &Particles, bonds: &mut [Bond], out: &mut [PairOut], dt: f64) -> usize {
+    bonds
+        .par_iter_mut()
+        .zip(out.par_iter_mut())
+        .with_min_len(1024)
+        .map(|(bd, o)| {
+            if bd.state != INTACT {
+                *o = PairOut::default();
+                return 0usize;
+            }
+            let (a, b) = (bd.a as usize, bd.b as usize);
+            let (xa, xb) = (p.pos[a], p.pos[b]);
+            let d = xb - xa;
+            let dist = d.length();
+            if dist == 0.0 {
+                *o = PairOut::default();
+                return 0;
+            }
+            let g = pair_geometry(
+                xa,
+                xb,
+                d,
+                dist,
+                p.radius[a],
+                p.radius[b],
+                p.vel[a],
+                p.vel[b],
+                p.omega[a],
+                p.omega[b],
+            );
+            let (f, m) = bd.update(&g, dt);
+            if bd.state != INTACT {
+                *o = PairOut::default();
+                return 1;
+            }
+            *o = PairOut {
+                f,
+                ta: (g.point - xa).cross(-f) - m,
+                tb: (g.point - xb).cross(f) + m,
+            };
+            0
+        })
+        .sum()
+}
+
+/// Stage 4: ball–wall forces on each wall's candidates, and the wall's measured stress.
+fn wall_stage(p: &Particles, walls: &mut [Wall], areas: &[f64]) {
+    walls
+        .par_iter_mut()
+        .zip(areas.par_iter())
+        .for_each(|(w, &area)| {
+            let (mut sum, mut ksum, mut nc) = (0.0, 0.0, 0u32);
+            let shape = w.shape;
+            for (&i, f) in w.candidates.iter().zip(w.cand_force.iter_mut()) {
+                let i = i as usize;
+                let gap = shape.gap(p.pos[i], p.radius[i]).0;
+                if gap < 0.0 {
+                    let k = series(p.kn[i], w.kn);
+                    *f = -k * gap;
+                    sum += *f;
+                    ksum += k;
+                    nc += 1;
+                } else {
+                    *f = 0.0;
+                }
+            }
+            w.normal_force = sum;
+            w.contacts = nc;
+            w.mean_stiffness = if nc > 0 { ksum / nc as f64 } else { 0.0 };
+            w.stress = if area > 0.0 { sum / area } else { 0.0 };
+        });
+}
+
+/// Stage 5: per-ball sums of pair and bond forces in partner-id order (deterministic).
+fn gather_stage(
+    p: &mut Particles,
+    pair_inc: &Incidence,
+    pair_out: &[PairOut],
+    bond_inc: &Incidence,
+    bond_out: &[PairOut],
+) {
+    p.force
+        .par_iter_mut()
+        .zip(p.moment.par_iter_mut())
+        .enumerate()
+        .with_min_len(1024)
+        .for_each(|(i, (f, m))| {
+            let mut fs = DVec3::ZERO;
+            let mut ms = DVec3::ZERO;
+            for (inc, out) in [(pair_inc, pair_out), (bond_inc, bond_out)] {
+                for &e in &inc.entries[inc.start[i] as usize..inc.start[i + 1] as usize] {
+                    let o = &out[(e >> 1) as usize];
+                    if e & 1 == 1 {
+                        fs += o.f;
+                        ms += o.tb;
+                    } else {
+                        fs -= o.f;
+                        ms += o.ta;
+                    }
+                }
+            }
+            *f = fs;
+            *m = ms;
+        });
+}
+
+struct MotionReport {
+    max_disp2: f64,
+    bad: Option<usize>,
+}
+
+#[inline(always)]
+fn sign(v: DVec3) -> DVec3 {
+    let s = |x: f64| {
+        if x > 0.0 {
+            1.0
+        } else if x < 0.0 {
+            -1.0
+        } else {
+            0.0
+        }
+    };
+    DVec3::new(s(v.x), s(v.y), s(v.z))
+}
+
+/// Stage 7: local non-viscous damping (spec §1.4) and the centred-difference update
+/// (spec §1.5). Tracks the largest displacement since the last rebuild and the first
+/// unstable ball (by index, so the report does not depend on the thread count).
+fn motion_stage(p: &mut Particles, pos0: &[DVec3], alpha: f64, dt: f64, vmax: f64) -> MotionReport {
+    let vmax2 = vmax * vmax;
+    p.pos
+        .par_iter_mut()
+        .zip(p.vel.par_iter_mut())
+        .zip(p.omega.par_iter_mut())
+        .zip(p.force.par_iter())
+        .zip(p.moment.par_iter())
+        .zip(p.mass.par_iter())
+        .zip(p.inertia.par_iter())
+        .zip(pos0.par_iter())
+        .enumerate()
+        .with_min_len(2048)
+        .fold(
+            || MotionReport {
+                max_disp2: 0.0,
+                bad: None,
+            },
+            |mut r, (i, (((((((x, v), w), &f), &m), &mass), &inertia), &x0))| {
+                let fd = f - f.abs() * sign(*v) * alpha;
+                let md = m - m.abs() * sign(*w) * alpha;
+                *v += fd * (dt / mass);
+                *w += md * (dt / inertia);
+                *x += *v * dt;
+                let s2 = v.length_squared();
+                if s2.is_nan() || s2 > vmax2 || !x.is_finite() || !w.is_finite() {
+                    r.bad = Some(r.bad.map_or(i, |b| b.min(i)));
+                }
+                r.max_disp2 = r.max_disp2.max((*x - x0).length_squared());
+                r
+            },
+        )
+        .reduce(
+            || MotionReport {
+                max_disp2: 0.0,
+                bad: None,
+            },
+            |a, b| MotionReport {
+                max_disp2: a.max_disp2.max(b.max_disp2),
+                bad: match (a.bad, b.bad) {
+                    (Some(x), Some(y)) => Some(x.min(y)),
+                    (x, y) => x.or(y),
+                },
+            },
+        )
+}
