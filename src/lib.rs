@@ -10,7 +10,9 @@
 //! [`dem`] knows nothing above it; [`analytical`] stands alone.
 
 pub mod analytical;
+pub mod bench;
 pub mod dem;
 pub mod flow;
 pub mod measure;
+pub mod specimen;
 pub mod units;

@@ -1,10 +1,157 @@
-//! `sanding bench`
-use clap::Args;
+//! `sanding bench`: time steady DEM stepping (issue 2, issue 7).
+use std::path::PathBuf;
 
-/// Time steady DEM stepping on a dense 50,000-ball packing.
+use anyhow::{bail, Context};
+use clap::{Args, ValueEnum};
+use glam::DVec3;
+use sanding::bench::{prepare, read_packing, run_case, BenchModel};
+
+#[derive(Debug, Clone, Copy, ValueEnum, PartialEq, Eq)]
+pub enum Case {
+    Linear,
+    Bonded,
+    Both,
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum, PartialEq, Eq)]
+pub enum Model {
+    /// Table 2 for a generated packing, LIGGGHTS' model for a --packing file.
+    Auto,
+    /// Table 2 micro-properties (E_c = 7 GPa, PFC4 stiffness, μ = 1.5), critical time step.
+    Table2,
+    /// The shared LIGGGHTS input: kn = 1e6, kt = 0.5e6 N/m, μ = 0.5, Δt = 1e-7 s.
+    Liggghts,
+}
+
+/// Time steady DEM stepping on a dense packing of balls with radii uniform in
+/// [0.4, 1.3] mm, without bonds (`linear`) and with 30 % of contacts bonded (`bonded`).
+///
+/// With no --packing it generates one by radius growth (takes a while for 50,000 balls).
+/// Prints particles, contacts and bonds at start and end, seconds per step,
+/// particle-steps per second, stage times and a state hash that does not depend on
+/// --threads.
 #[derive(Debug, Args)]
-pub struct BenchArgs {}
+pub struct BenchArgs {
+    /// Packing file: whitespace-separated `x y z radius` in metres, `#` comments, `.gz` ok.
+    #[arg(long)]
+    packing: Option<PathBuf>,
+    /// Six walls at X0,Y0,Z0,X1,Y1,Z1 (m); default: the packing's bounding box.
+    #[arg(long, value_name = "X0,Y0,Z0,X1,Y1,Z1")]
+    r#box: Option<String>,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Timed steps per case.
+    #[arg(long, default_value_t = 1000)]
+    steps: u64,
+    /// Untimed warm-up steps per case.
+    #[arg(long, default_value_t = 200)]
+    warmup: u64,
+    /// Number of balls of a generated packing.
+    #[arg(long, default_value_t = 50_000)]
+    particles: usize,
+    /// Which case(s) to run.
+    #[arg(long, value_enum, default_value_t = Case::Both)]
+    case: Case,
+    /// Contact model.
+    #[arg(long, value_enum, default_value_t = Model::Auto)]
+    model: Model,
+    /// Seed of the generated packing and of the bonding.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Print one JSON object per case instead of text.
+    #[arg(long)]
+    json: bool,
+}
 
-pub fn run(_args: BenchArgs) -> anyhow::Result<()> {
-    anyhow::bail!("not implemented yet")
+fn parse_box(s: &str) -> anyhow::Result<(DVec3, DVec3)> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|t| t.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .with_context(|| format!("--box must be six comma-separated numbers, got {s:?}"))?;
+    if v.len() != 6 {
+        bail!(
+            "--box must be six comma-separated numbers X0,Y0,Z0,X1,Y1,Z1, got {}",
+            v.len()
+        );
+    }
+    let (lo, hi) = (DVec3::new(v[0], v[1], v[2]), DVec3::new(v[3], v[4], v[5]));
+    if !(hi.x > lo.x && hi.y > lo.y && hi.z > lo.z) {
+        bail!("--box upper corner must exceed the lower corner on every axis, got {s:?}");
+    }
+    Ok((lo, hi))
+}
+
+pub fn run(a: BenchArgs) -> anyhow::Result<()> {
+    if a.steps == 0 {
+        bail!("--steps must be at least 1");
+    }
+    if a.particles == 0 {
+        bail!("--particles must be at least 1");
+    }
+    let threads = a.threads.unwrap_or(0);
+    if a.threads == Some(0) {
+        bail!("--threads must be at least 1");
+    }
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()?;
+    let bounds = a.r#box.as_deref().map(parse_box).transpose()?;
+    let packing = a.packing.as_deref().map(read_packing).transpose()?;
+    let model = match (a.model, packing.is_some()) {
+        (Model::Table2, _) | (Model::Auto, false) => BenchModel::Table2,
+        (Model::Liggghts, _) | (Model::Auto, true) => BenchModel::Liggghts,
+    };
+    pool.install(|| -> anyhow::Result<()> {
+        if !a.json {
+            eprintln!(
+                "preparing the packing ({})...",
+                match &a.packing {
+                    Some(p) => format!("{}", p.display()),
+                    None => format!("{} balls by radius growth", a.particles),
+                }
+            );
+        }
+        let t0 = std::time::Instant::now();
+        let base = prepare(packing.as_deref(), bounds, a.particles, model, a.seed)?;
+        if !a.json {
+            eprintln!("prepared in {:.1} s", t0.elapsed().as_secs_f64());
+        }
+        let cases: &[bool] = match a.case {
+            Case::Linear => &[false],
+            Case::Bonded => &[true],
+            Case::Both => &[false, true],
+        };
+        for &bonded in cases {
+            let r = run_case(&base, bonded, a.warmup, a.steps)?;
+            if a.json {
+                println!("{}", serde_json::to_string(&r)?);
+            } else {
+                println!("case {} ({} threads, model {model:?})", r.case, r.threads);
+                println!("  particles            {}", r.particles);
+                println!(
+                    "  contacts start/end   {} / {}",
+                    r.contacts_start, r.contacts
+                );
+                println!("  bonds start/end      {} / {}", r.bonds_start, r.bonds);
+                println!(
+                    "  steps                {} (dt {:.3e} s, {} rebuilds)",
+                    r.steps, r.dt, r.rebuilds
+                );
+                println!("  seconds per step     {:.4e}", r.seconds_per_step);
+                println!("  particle-steps/s     {:.3e}", r.particle_steps_per_s);
+                let total: f64 = r.stage_seconds.values().sum();
+                for (k, v) in &r.stage_seconds {
+                    println!(
+                        "  stage {k:<14} {:>8.3} s ({:>4.1} %)",
+                        v,
+                        100.0 * v / total.max(1e-300)
+                    );
+                }
+                println!("  state_hash           {}", r.state_hash);
+            }
+        }
+        Ok(())
+    })
 }

@@ -173,6 +173,32 @@ impl Simulation {
         Ok(id)
     }
 
+    /// Sets every ball's radius (by index), with mass, inertia and stiffness to match
+    /// `mat` (radius expansion, spec §4.1). Density scaling is undone.
+    pub fn set_radii(&mut self, radii: &[f64], mat: &BallMaterial) -> Result<(), DemError> {
+        mat.validate()?;
+        if radii.len() != self.particles.len() {
+            return Err(DemError::Invalid {
+                field: "radii".into(),
+                message: format!("{} values for {} balls", radii.len(), self.particles.len()),
+            });
+        }
+        let p = &mut self.particles;
+        for (i, &r) in radii.iter().enumerate() {
+            positive("ball.radius", r)?;
+            let m = mat.density * 4.0 / 3.0 * std::f64::consts::PI * r.powi(3);
+            let (kn, ks) = mat.stiffness.ball(r);
+            p.radius[i] = r;
+            p.mass[i] = m;
+            p.true_mass[i] = m;
+            p.inertia[i] = 0.4 * m * r * r;
+            p.kn[i] = kn;
+            p.ks[i] = ks;
+        }
+        self.needs_rebuild = true;
+        Ok(())
+    }
+
     /// Adds a wall and returns its index.
     pub fn add_wall(&mut self, wall: Wall) -> usize {
         self.walls.push(wall);
@@ -217,6 +243,11 @@ impl Simulation {
     /// Number of intact bonds.
     pub fn intact_bond_count(&self) -> usize {
         self.bonds.iter().filter(|b| b.is_intact()).count()
+    }
+
+    /// Number of neighbour-list rebuilds so far (not saved).
+    pub fn rebuilds(&self) -> u64 {
+        self.scratch.nbr.rebuilds
     }
 
     /// Listed pairs (the Verlet list with contact history).

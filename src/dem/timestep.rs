@@ -55,7 +55,8 @@ impl Simulation {
 
     /// `Δt_crit = min_i min(sqrt(m_i/k_tran,i), sqrt(I_i/k_rot,i))` (spec §3), with the
     /// inertial (possibly density-scaled) masses. Infinite when nothing bounds it.
-    pub fn critical_timestep(&self) -> f64 {
+    pub fn critical_timestep(&mut self) -> f64 {
+        self.ensure_lists();
         let (kt, kr) = self.ball_stiffness();
         let p = &self.particles;
         let mut dt = f64::INFINITY;
