@@ -1,1 +1,237 @@
-//! Analytical reference solutions (spec §7): Risnes et al. (1982) and Kirsch.
+//! Analytical reference solutions (spec §7): Risnes, Bratli & Horsrud (1982) for a borehole
+//! in a thick-walled cylinder with radial Darcy flow and a Mohr–Coulomb plastic zone
+//! ([`risnes`]), and Kirsch's elastic solution for an anisotropic far field ([`kirsch`]).
+//!
+//! These are first-class outputs (users check their DEM runs against them), so they stand
+//! alone: no dependency on the DEM or the flow solver. SI units throughout (m, Pa, m², Pa·s,
+//! angles in radians); stresses are **total and compression-positive** unless a name says
+//! "effective" (spec "Conventions"). Failure uses the Terzaghi effective stress σ' = σ − P.
+
+pub mod kirsch;
+pub mod risnes;
+mod root;
+
+pub use kirsch::{KirschInput, PolarStress};
+pub use risnes::{infinite_medium_no_flow, OuterStress, RisnesInput, RisnesSolution};
+
+use std::fmt;
+
+/// Mohr–Coulomb strength from cohesion and friction angle (spec §7.1).
+///
+/// The failure angle is always derived, α = π/4 + φ/2: Table 1 of the paper prints
+/// α = 61.5°, which contradicts φ = 46.5° (spec §11.10) and would give a 7 mm plastic zone
+/// instead of the paper's 2.6 mm.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MohrCoulomb {
+    /// Cohesion c [Pa].
+    pub cohesion: f64,
+    /// Internal friction angle φ [rad].
+    pub friction_angle: f64,
+}
+
+impl MohrCoulomb {
+    /// Failure angle α = π/4 + φ/2 [rad].
+    pub fn failure_angle(&self) -> f64 {
+        std::f64::consts::FRAC_PI_4 + 0.5 * self.friction_angle
+    }
+    /// Passive coefficient N = tan²α = (1 + sin φ)/(1 − sin φ).
+    pub fn n(&self) -> f64 {
+        self.failure_angle().tan().powi(2)
+    }
+    /// Unconfined compressive strength C0 = 2 c tan α [Pa] (Eq. 17's "2c tanα").
+    pub fn ucs(&self) -> f64 {
+        2.0 * self.cohesion * self.failure_angle().tan()
+    }
+    /// Over-stress σ'1 − (C0 + N σ'3) [Pa] for effective principal stresses (σ'1 ≥ σ'3);
+    /// ≥ 0 means the criterion is reached.
+    pub fn overstress(&self, s1: f64, s3: f64) -> f64 {
+        s1 - (self.ucs() + self.n() * s3)
+    }
+}
+
+/// What an input must satisfy; used by [`InputError`] so that front ends can phrase the
+/// message in their own units and option names.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Constraint {
+    /// Strictly positive and finite.
+    Positive,
+    /// Zero or positive, finite.
+    NonNegative,
+    /// Any finite number.
+    Finite,
+    /// Inside the open interval (lo, hi), in SI units.
+    OpenInterval(f64, f64),
+    /// Inside the closed interval [lo, hi], in SI units.
+    ClosedInterval(f64, f64),
+    /// Strictly greater than another field.
+    GreaterThan {
+        /// Name of the other field.
+        other: &'static str,
+        /// Its value (SI).
+        other_value: f64,
+    },
+    /// An integer count of at least this much.
+    AtLeast(f64),
+}
+
+/// Bad input: which field, what it was (SI) and what it must satisfy.
+#[derive(Debug, Clone, PartialEq)]
+pub struct InputError {
+    /// Field name in the input struct (e.g. `"ro"`).
+    pub field: &'static str,
+    /// The offending value, in SI units.
+    pub value: f64,
+    /// What the value must satisfy.
+    pub constraint: Constraint,
+}
+
+impl fmt::Display for InputError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let (name, v) = (self.field, self.value);
+        match &self.constraint {
+            Constraint::Positive => write!(f, "{name} must be positive (got {v})"),
+            Constraint::NonNegative => write!(f, "{name} must be zero or positive (got {v})"),
+            Constraint::Finite => write!(f, "{name} must be a finite number (got {v})"),
+            Constraint::OpenInterval(lo, hi) => {
+                write!(
+                    f,
+                    "{name} must lie in the open interval ({lo}, {hi}) (got {v})"
+                )
+            }
+            Constraint::ClosedInterval(lo, hi) => {
+                write!(f, "{name} must lie in [{lo}, {hi}] (got {v})")
+            }
+            Constraint::GreaterThan { other, other_value } => write!(
+                f,
+                "{name} must be greater than {other} (got {name} = {v}, {other} = {other_value})"
+            ),
+            Constraint::AtLeast(m) => write!(f, "{name} must be at least {m} (got {v})"),
+        }
+    }
+}
+
+impl std::error::Error for InputError {}
+
+/// Errors of the analytical solutions.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum AnalyticalError {
+    /// An input is out of its allowed range.
+    #[error(transparent)]
+    Input(#[from] InputError),
+    /// The yield condition holds all the way to the outer boundary, so there is no elastic
+    /// zone and Eq. 20–21 do not apply.
+    #[error(
+        "the plastic zone reaches the outer boundary (no plastic radius in (Ri, Ro)): \
+         the outer stress is too high for this cylinder"
+    )]
+    WholeSampleYields,
+    /// Risnes et al.'s stability limit: the flow term B = μq/(2πh k_c) exceeds C0, the
+    /// effective radial stress in the would-be plastic zone is tensile and Eq. 17–18 admit
+    /// no plastic radius; the wall fails in tension (sand is produced).
+    #[error(
+        "tension failure at the wall (Risnes et al. 1982 stability limit): \
+         B = μq/(2πh k_c) = {b_mpa:.4} MPa exceeds C0 = 2c tanα = {c0_mpa:.4} MPa, \
+         so no stable plastic zone exists; lower the drawdown P0 − Pi"
+    )]
+    TensionFailure {
+        /// B at the wall [MPa].
+        b_mpa: f64,
+        /// UCS C0 [MPa].
+        c0_mpa: f64,
+    },
+}
+
+pub(crate) fn check_positive(field: &'static str, value: f64) -> Result<(), InputError> {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err(InputError {
+            field,
+            value,
+            constraint: Constraint::Positive,
+        })
+    }
+}
+
+pub(crate) fn check_non_negative(field: &'static str, value: f64) -> Result<(), InputError> {
+    if value.is_finite() && value >= 0.0 {
+        Ok(())
+    } else {
+        Err(InputError {
+            field,
+            value,
+            constraint: Constraint::NonNegative,
+        })
+    }
+}
+
+pub(crate) fn check_finite(field: &'static str, value: f64) -> Result<(), InputError> {
+    if value.is_finite() {
+        Ok(())
+    } else {
+        Err(InputError {
+            field,
+            value,
+            constraint: Constraint::Finite,
+        })
+    }
+}
+
+pub(crate) fn check_open(
+    field: &'static str,
+    value: f64,
+    lo: f64,
+    hi: f64,
+) -> Result<(), InputError> {
+    if value > lo && value < hi {
+        Ok(())
+    } else {
+        Err(InputError {
+            field,
+            value,
+            constraint: Constraint::OpenInterval(lo, hi),
+        })
+    }
+}
+
+pub(crate) fn check_closed(
+    field: &'static str,
+    value: f64,
+    lo: f64,
+    hi: f64,
+) -> Result<(), InputError> {
+    if value >= lo && value <= hi {
+        Ok(())
+    } else {
+        Err(InputError {
+            field,
+            value,
+            constraint: Constraint::ClosedInterval(lo, hi),
+        })
+    }
+}
+
+/// Friction angle φ must be in (0, π/2): φ = 0 makes γ = 0 (Eq. 17 divides by γ) and
+/// φ = 90° makes N infinite.
+pub(crate) fn check_friction_angle(field: &'static str, value: f64) -> Result<(), InputError> {
+    check_open(field, value, 0.0, std::f64::consts::FRAC_PI_2)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn table1_strength_matches_spec() {
+        // Spec §7.1: α = 68.25°, N = 6.283, C0 = 21.56 MPa for c = 4.3 MPa, φ = 46.5°.
+        let mc = MohrCoulomb {
+            cohesion: 4.3e6,
+            friction_angle: 46.5f64.to_radians(),
+        };
+        assert!((mc.failure_angle().to_degrees() - 68.25).abs() < 1e-12);
+        let s = mc.friction_angle.sin();
+        assert!((mc.n() - (1.0 + s) / (1.0 - s)).abs() < 1e-12);
+        assert!((mc.n() - 6.283).abs() < 1e-3);
+        assert!((mc.ucs() / 1e6 - 21.56).abs() < 0.01);
+    }
+}
