@@ -231,7 +231,7 @@ mod tests {
         assert!((mc.failure_angle().to_degrees() - 68.25).abs() < 1e-12);
         let s = mc.friction_angle.sin();
         assert!((mc.n() - (1.0 + s) / (1.0 - s)).abs() < 1e-12);
-        assert!((mc.n() - 6.283).abs() < 1e-3);
+        assert_eq!((mc.n() * 1000.0).round(), 6283.0); // spec: N = 6.283
         assert!((mc.ucs() / 1e6 - 21.56).abs() < 0.01);
     }
 }
