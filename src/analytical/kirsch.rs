@@ -140,6 +140,21 @@ impl KirschInput {
             }
         }
     }
+
+    /// The largest over-stressed depth over all azimuths, as (θ [rad], depth [m]). The field
+    /// has period π in θ, so θ ∈ [0, π) is scanned every 0.25°.
+    pub fn max_overstressed_depth(&self) -> (f64, f64) {
+        (0..720)
+            .map(|i| (i as f64 * 0.25).to_radians())
+            .map(|t| (t, self.overstressed_depth(t)))
+            .fold((0.0, f64::NEG_INFINITY), |best, x| {
+                if x.1 > best.1 {
+                    x
+                } else {
+                    best
+                }
+            })
+    }
 }
 
 #[cfg(test)]

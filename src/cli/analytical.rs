@@ -1,10 +1,513 @@
-//! `sanding analytical ...`
-use clap::Args;
+//! `sanding analytical ...`: the Risnes and Kirsch reference solutions (spec §7) in the
+//! units people use (MPa, mm, deg, cP, Darcy, cm³/s). Parsing and printing only; the
+//! physics is in `sanding::analytical`.
+use anyhow::{bail, Result};
+use clap::{Args, Subcommand, ValueEnum};
+use sanding::analytical::{
+    AnalyticalError, Constraint, InputError, KirschInput, OuterStress, PolarStress, RisnesInput,
+};
+use sanding::units::{CENTIPOISE, CM3_PER_S, DARCY, MM, MPA};
+use serde_json::json;
 
 /// Analytical solutions: Risnes et al. (1982) and Kirsch.
 #[derive(Debug, Args)]
-pub struct AnalyticalArgs {}
+pub struct AnalyticalArgs {
+    #[command(subcommand)]
+    command: Option<AnalyticalCommand>,
+}
 
-pub fn run(_args: AnalyticalArgs) -> anyhow::Result<()> {
-    anyhow::bail!("not implemented yet")
+#[derive(Debug, Subcommand)]
+enum AnalyticalCommand {
+    /// Risnes, Bratli & Horsrud (1982): thick-walled cylinder with radial flow and a
+    /// Mohr–Coulomb plastic zone (paper Eq. 17–21). Defaults: paper Table 1, σ' = 60 MPa, dry.
+    Risnes(RisnesArgs),
+    /// Kirsch elastic stresses around the hole under σ_H ≠ σ_h, with the Mohr–Coulomb
+    /// over-stress map (spec §7.2–7.3). Stresses are effective.
+    Kirsch(KirschArgs),
+}
+
+/// Reading of `--sigma`.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum OuterStressArg {
+    /// --sigma is the total radial stress at Ro.
+    Total,
+    /// --sigma is effective (as a DEM servo wall applies it): total = sigma + p0.
+    Effective,
+}
+
+#[derive(Debug, Args)]
+#[command(allow_negative_numbers = true)]
+struct RisnesArgs {
+    /// Radial stress at the outer boundary σ [MPa], compression positive.
+    #[arg(long, default_value_t = 60.0)]
+    sigma: f64,
+    /// Whether --sigma is a total or an effective stress.
+    #[arg(long, value_enum, default_value_t = OuterStressArg::Effective)]
+    outer_stress: OuterStressArg,
+    /// Pore pressure at the outer boundary P0 [MPa].
+    #[arg(long, default_value_t = 0.0)]
+    p0: f64,
+    /// Pore (borehole) pressure at the inner boundary Pi [MPa].
+    #[arg(long, default_value_t = 0.0)]
+    pi: f64,
+    /// Cohesion c [MPa].
+    #[arg(long, default_value_t = 4.3)]
+    cohesion: f64,
+    /// Friction angle φ [deg], in (0, 90). The failure angle α = 45° + φ/2 is derived.
+    #[arg(long, default_value_t = 46.5)]
+    friction_angle: f64,
+    /// Poisson's ratio ν, in (−1, 0.5).
+    #[arg(long, default_value_t = 0.2)]
+    nu: f64,
+    /// Biot coefficient β = 1 − Cr/Cb, in [0, 1].
+    #[arg(long, default_value_t = 1.0)]
+    beta: f64,
+    /// Inner (borehole) radius Ri [mm].
+    #[arg(long, default_value_t = 8.0)]
+    ri: f64,
+    /// Outer radius Ro [mm], greater than --ri.
+    #[arg(long, default_value_t = 80.0)]
+    ro: f64,
+    /// Specimen height h [mm].
+    #[arg(long, default_value_t = 15.0)]
+    height: f64,
+    /// Fluid viscosity μ [cP].
+    #[arg(long, default_value_t = 1.0)]
+    mu: f64,
+    /// Permeability of the plastic zone k_c [Darcy].
+    #[arg(long, default_value_t = 0.6)]
+    k_plastic: f64,
+    /// Permeability of the elastic zone k_e [Darcy].
+    #[arg(long, default_value_t = 0.6)]
+    k_elastic: f64,
+    /// Number of log-spaced profile radii from Ri to Ro (Rc is added when the wall yields).
+    #[arg(long, default_value_t = 25)]
+    points: usize,
+    /// Print one JSON object instead of the table.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Debug, Args)]
+#[command(allow_negative_numbers = true)]
+struct KirschArgs {
+    /// Maximum far-field effective horizontal stress σ_H [MPa] (θ = 0 direction).
+    #[arg(long = "sigma-H", default_value_t = 60.0)]
+    sigma_big_h: f64,
+    /// Minimum far-field effective horizontal stress σ_h [MPa] (θ = 90°).
+    #[arg(long = "sigma-h", default_value_t = 30.0)]
+    sigma_small_h: f64,
+    /// Effective pressure on the borehole wall Pw [MPa].
+    #[arg(long, default_value_t = 0.0)]
+    pw: f64,
+    /// Hole radius a = Ri [mm].
+    #[arg(long, default_value_t = 8.0)]
+    ri: f64,
+    /// Cohesion c [MPa].
+    #[arg(long, default_value_t = 4.3)]
+    cohesion: f64,
+    /// Friction angle φ [deg], in (0, 90).
+    #[arg(long, default_value_t = 46.5)]
+    friction_angle: f64,
+    /// Outer radius of the map [mm] (default 3 × --ri).
+    #[arg(long)]
+    r_max: Option<f64>,
+    /// Number of radii in the map, evenly spaced from Ri to --r-max.
+    #[arg(long, default_value_t = 21)]
+    r_points: usize,
+    /// Azimuth step of the map [deg]; θ runs from 0 (σ_H direction) to below 360.
+    #[arg(long, default_value_t = 15.0)]
+    theta_step: f64,
+    /// Print one JSON object instead of CSV.
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn run(args: AnalyticalArgs) -> Result<()> {
+    match args.command {
+        Some(AnalyticalCommand::Risnes(a)) => risnes(a),
+        Some(AnalyticalCommand::Kirsch(a)) => kirsch(a),
+        None => bail!(
+            "choose a solution: `sanding analytical risnes` or `sanding analytical kirsch` \
+             (see --help)"
+        ),
+    }
+}
+
+/// Short decimal form for messages (no float noise such as 1.0000000000000002).
+fn num(x: f64) -> String {
+    if !x.is_finite() {
+        return format!("{x}");
+    }
+    let s = format!("{x:.9}");
+    let s = s.trim_end_matches('0').trim_end_matches('.');
+    if s == "-0" {
+        "0".into()
+    } else {
+        s.into()
+    }
+}
+
+/// How a library field appears on the command line: option, unit, SI → user factor,
+/// and the value the user typed.
+struct Opt {
+    name: &'static str,
+    unit: &'static str,
+    per_si: f64,
+    typed: f64,
+}
+
+/// Rephrases a library [`InputError`] in terms of the options and their units.
+fn option_error(e: &InputError, opt: impl Fn(&str) -> Option<Opt>) -> anyhow::Error {
+    let Some(o) = opt(e.field) else {
+        return anyhow::anyhow!("{e}");
+    };
+    let with_unit = |v: f64, unit: &str| {
+        if unit.is_empty() {
+            num(v)
+        } else {
+            format!("{} {unit}", num(v))
+        }
+    };
+    let got = with_unit(o.typed, o.unit);
+    let range = |lo: f64, hi: f64, l: char, r: char| {
+        let u = if o.unit.is_empty() {
+            String::new()
+        } else {
+            format!(" {}", o.unit)
+        };
+        format!("{l}{}, {}{r}{u}", num(lo * o.per_si), num(hi * o.per_si))
+    };
+    let msg = match &e.constraint {
+        Constraint::Positive => format!("{} must be positive (got {got})", o.name),
+        Constraint::NonNegative => format!("{} must be zero or positive (got {got})", o.name),
+        Constraint::Finite => format!("{} must be a finite number (got {got})", o.name),
+        Constraint::OpenInterval(lo, hi) => format!(
+            "{} must be in {} (got {got})",
+            o.name,
+            range(*lo, *hi, '(', ')')
+        ),
+        Constraint::ClosedInterval(lo, hi) => format!(
+            "{} must be in {} (got {got})",
+            o.name,
+            range(*lo, *hi, '[', ']')
+        ),
+        Constraint::GreaterThan { other, .. } => match opt(other) {
+            Some(p) => format!(
+                "{} must be greater than {} (got {} {got}, {} {})",
+                o.name,
+                p.name,
+                o.name,
+                p.name,
+                with_unit(p.typed, p.unit)
+            ),
+            None => format!("{} must be greater than {other} (got {got})", o.name),
+        },
+        Constraint::AtLeast(m) => format!("{} must be at least {} (got {got})", o.name, num(*m)),
+    };
+    anyhow::anyhow!(msg)
+}
+
+impl RisnesArgs {
+    fn input(&self) -> RisnesInput {
+        RisnesInput {
+            sigma: self.sigma * MPA,
+            outer_stress: match self.outer_stress {
+                OuterStressArg::Total => OuterStress::Total,
+                OuterStressArg::Effective => OuterStress::Effective,
+            },
+            p0: self.p0 * MPA,
+            pi: self.pi * MPA,
+            cohesion: self.cohesion * MPA,
+            friction_angle: self.friction_angle.to_radians(),
+            nu: self.nu,
+            beta: self.beta,
+            ri: self.ri * MM,
+            ro: self.ro * MM,
+            height: self.height * MM,
+            mu: self.mu * CENTIPOISE,
+            k_plastic: self.k_plastic * DARCY,
+            k_elastic: self.k_elastic * DARCY,
+        }
+    }
+
+    fn opt(&self, field: &str) -> Option<Opt> {
+        let o = |name, unit, per_si, typed| {
+            Some(Opt {
+                name,
+                unit,
+                per_si,
+                typed,
+            })
+        };
+        match field {
+            "sigma" => o("--sigma", "MPa", 1.0 / MPA, self.sigma),
+            "p0" => o("--p0", "MPa", 1.0 / MPA, self.p0),
+            "pi" => o("--pi", "MPa", 1.0 / MPA, self.pi),
+            "cohesion" => o("--cohesion", "MPa", 1.0 / MPA, self.cohesion),
+            "friction_angle" => o(
+                "--friction-angle",
+                "deg",
+                1f64.to_degrees(),
+                self.friction_angle,
+            ),
+            "nu" => o("--nu", "", 1.0, self.nu),
+            "beta" => o("--beta", "", 1.0, self.beta),
+            "ri" => o("--ri", "mm", 1.0 / MM, self.ri),
+            "ro" => o("--ro", "mm", 1.0 / MM, self.ro),
+            "height" => o("--height", "mm", 1.0 / MM, self.height),
+            "mu" => o("--mu", "cP", 1.0 / CENTIPOISE, self.mu),
+            "k_plastic" => o("--k-plastic", "D", 1.0 / DARCY, self.k_plastic),
+            "k_elastic" => o("--k-elastic", "D", 1.0 / DARCY, self.k_elastic),
+            _ => None,
+        }
+    }
+}
+
+fn risnes(args: RisnesArgs) -> Result<()> {
+    if args.points < 2 {
+        bail!("--points must be at least 2 (got {})", args.points);
+    }
+    let input = args.input();
+    let sol = match input.solve() {
+        Ok(s) => s,
+        Err(AnalyticalError::Input(e)) => return Err(option_error(&e, |f| args.opt(f))),
+        Err(e) => return Err(e.into()),
+    };
+    let mc = input.strength();
+    let prof = sol.profile(args.points);
+    let mpa = |v: &[f64]| v.iter().map(|x| x / MPA).collect::<Vec<_>>();
+    let r_mm: Vec<f64> = prof.r.iter().map(|r| r / MM).collect();
+    let outer = match args.outer_stress {
+        OuterStressArg::Total => "total",
+        OuterStressArg::Effective => "effective",
+    };
+    if args.json {
+        let out = json!({
+            "solution": "risnes",
+            "q_cm3_s": sol.q / CM3_PER_S,
+            "rc_mm": sol.rc / MM,
+            "plastic_thickness_mm": sol.plastic_thickness() / MM,
+            "pc_mpa": sol.pc / MPA,
+            "sigma_rc_mpa": sol.sigma_rc / MPA,
+            "sigma_theta_rc_mpa": sol.sigma_theta(sol.rc) / MPA,
+            "sigma_r0_mpa": sol.sigma_r0 / MPA,
+            "b_mpa": sol.b / MPA,
+            "c0_mpa": mc.ucs() / MPA,
+            "n": mc.n(),
+            "failure_angle_deg": mc.failure_angle().to_degrees(),
+            "warnings": sol.warnings,
+            "inputs": {
+                "sigma_mpa": args.sigma, "outer_stress": outer, "p0_mpa": args.p0,
+                "pi_mpa": args.pi, "cohesion_mpa": args.cohesion,
+                "friction_angle_deg": args.friction_angle, "nu": args.nu, "beta": args.beta,
+                "ri_mm": args.ri, "ro_mm": args.ro, "height_mm": args.height, "mu_cp": args.mu,
+                "k_plastic_d": args.k_plastic, "k_elastic_d": args.k_elastic,
+            },
+            "profile": {
+                "r_mm": r_mm,
+                "sigma_r_mpa": mpa(&prof.sigma_r),
+                "sigma_theta_mpa": mpa(&prof.sigma_theta),
+                "p_mpa": mpa(&prof.pressure),
+            },
+        });
+        println!("{}", serde_json::to_string_pretty(&out)?);
+        return Ok(());
+    }
+    println!("Risnes, Bratli & Horsrud (1982): thick-walled cylinder with radial flow");
+    println!(
+        "  sigma = {} MPa ({outer}) -> total sigma_r0 = {:.4} MPa;  C0 = {:.4} MPa, N = {:.4}, \
+         alpha = {:.2} deg",
+        num(args.sigma),
+        sol.sigma_r0 / MPA,
+        mc.ucs() / MPA,
+        mc.n(),
+        mc.failure_angle().to_degrees()
+    );
+    println!("  q                  = {:.4} cm3/s", sol.q / CM3_PER_S);
+    println!("  Rc                 = {:.4} mm", sol.rc / MM);
+    println!(
+        "  plastic thickness  = {:.4} mm{}",
+        sol.plastic_thickness() / MM,
+        if sol.wall_yields() {
+            ""
+        } else {
+            " (the wall does not yield)"
+        }
+    );
+    println!("  Pc                 = {:.4} MPa", sol.pc / MPA);
+    println!("  sigma_r(Rc)        = {:.4} MPa", sol.sigma_rc / MPA);
+    println!(
+        "  sigma_theta(Rc)    = {:.4} MPa",
+        sol.sigma_theta(sol.rc) / MPA
+    );
+    if sol.warnings.is_empty() {
+        println!("  warnings: none");
+    } else {
+        for w in &sol.warnings {
+            println!("  warning: {w}");
+        }
+    }
+    println!();
+    println!(
+        "{:>10} {:>12} {:>16} {:>10}  zone",
+        "r_mm", "sigma_r_mpa", "sigma_theta_mpa", "p_mpa"
+    );
+    for (i, r) in prof.r.iter().enumerate() {
+        let zone = if *r < sol.rc { "plastic" } else { "elastic" };
+        println!(
+            "{:>10.4} {:>12.4} {:>16.4} {:>10.4}  {zone}",
+            r_mm[i],
+            prof.sigma_r[i] / MPA,
+            prof.sigma_theta[i] / MPA,
+            prof.pressure[i] / MPA
+        );
+    }
+    Ok(())
+}
+
+impl KirschArgs {
+    fn input(&self) -> KirschInput {
+        KirschInput {
+            sigma_h_max: self.sigma_big_h * MPA,
+            sigma_h_min: self.sigma_small_h * MPA,
+            pw: self.pw * MPA,
+            a: self.ri * MM,
+            cohesion: self.cohesion * MPA,
+            friction_angle: self.friction_angle.to_radians(),
+        }
+    }
+
+    fn opt(&self, field: &str) -> Option<Opt> {
+        let o = |name, unit, per_si, typed| {
+            Some(Opt {
+                name,
+                unit,
+                per_si,
+                typed,
+            })
+        };
+        match field {
+            "sigma_h_max" => o("--sigma-H", "MPa", 1.0 / MPA, self.sigma_big_h),
+            "sigma_h_min" => o("--sigma-h", "MPa", 1.0 / MPA, self.sigma_small_h),
+            "pw" => o("--pw", "MPa", 1.0 / MPA, self.pw),
+            "a" => o("--ri", "mm", 1.0 / MM, self.ri),
+            "cohesion" => o("--cohesion", "MPa", 1.0 / MPA, self.cohesion),
+            "friction_angle" => o(
+                "--friction-angle",
+                "deg",
+                1f64.to_degrees(),
+                self.friction_angle,
+            ),
+            _ => None,
+        }
+    }
+}
+
+/// One map sample: r [mm], θ [deg], stresses, over-stress [Pa].
+type MapRow = (f64, f64, PolarStress, f64);
+
+fn kirsch(args: KirschArgs) -> Result<()> {
+    let input = args.input();
+    input
+        .validate()
+        .map_err(|e| option_error(&e, |f| args.opt(f)))?;
+    let r_max = args.r_max.unwrap_or(3.0 * args.ri);
+    if !(r_max.is_finite() && r_max > args.ri) {
+        bail!(
+            "--r-max must be greater than --ri (got --r-max {} mm, --ri {} mm)",
+            num(r_max),
+            num(args.ri)
+        );
+    }
+    if args.r_points < 2 {
+        bail!("--r-points must be at least 2 (got {})", args.r_points);
+    }
+    if !(args.theta_step > 0.0 && args.theta_step <= 360.0) {
+        bail!(
+            "--theta-step must be in (0, 360] deg (got {} deg)",
+            num(args.theta_step)
+        );
+    }
+    let mc = input.strength();
+    let n_theta = (360.0 / args.theta_step - 1e-9).ceil() as usize;
+    let thetas: Vec<f64> = (0..n_theta).map(|i| i as f64 * args.theta_step).collect();
+    let radii: Vec<f64> = (0..args.r_points)
+        .map(|i| args.ri + (r_max - args.ri) * i as f64 / (args.r_points - 1) as f64)
+        .collect();
+    // Depth per azimuth; ∞ (far field over-stressed) becomes JSON null / "inf" in CSV.
+    let depth_mm: Vec<f64> = thetas
+        .iter()
+        .map(|t| input.overstressed_depth(t.to_radians()) / MM)
+        .collect();
+    let (theta_max, depth_max) = input.max_overstressed_depth();
+    let mut rows: Vec<MapRow> = Vec::with_capacity(radii.len() * thetas.len());
+    for &t in &thetas {
+        for &r in &radii {
+            let (rs, ts) = (r * MM, t.to_radians());
+            let s = input.stress(rs, ts);
+            let o = input.overstress(rs, ts);
+            rows.push((r, t, s, o));
+        }
+    }
+    if args.json {
+        let col = |f: &dyn Fn(&MapRow) -> f64| rows.iter().map(f).collect::<Vec<f64>>();
+        let out = json!({
+            "solution": "kirsch",
+            "inputs": {
+                "sigma_H_mpa": args.sigma_big_h, "sigma_h_mpa": args.sigma_small_h,
+                "pw_mpa": args.pw, "ri_mm": args.ri, "cohesion_mpa": args.cohesion,
+                "friction_angle_deg": args.friction_angle,
+            },
+            "c0_mpa": mc.ucs() / MPA,
+            "n": mc.n(),
+            "max_overstress_depth_mm": depth_max / MM,
+            "max_overstress_depth_theta_deg": theta_max.to_degrees(),
+            "depth": { "theta_deg": thetas, "max_overstress_depth_mm": depth_mm },
+            "map": {
+                "r_mm": col(&|x| x.0),
+                "theta_deg": col(&|x| x.1),
+                "sigma_r_mpa": col(&|x| x.2.sigma_r / MPA),
+                "sigma_theta_mpa": col(&|x| x.2.sigma_theta / MPA),
+                "tau_rtheta_mpa": col(&|x| x.2.tau_rtheta / MPA),
+                "overstress_mpa": col(&|x| x.3 / MPA),
+                "failed": rows.iter().map(|x| x.3 >= 0.0).collect::<Vec<bool>>(),
+            },
+        });
+        println!("{}", serde_json::to_string_pretty(&out)?);
+        return Ok(());
+    }
+    println!(
+        "# Kirsch: sigma_H = {} MPa, sigma_h = {} MPa, pw = {} MPa, ri = {} mm; \
+         C0 = {:.4} MPa, N = {:.4}; theta from the sigma_H direction",
+        num(args.sigma_big_h),
+        num(args.sigma_small_h),
+        num(args.pw),
+        num(args.ri),
+        mc.ucs() / MPA,
+        mc.n()
+    );
+    println!(
+        "# max over-stressed depth: {:.4} mm at theta = {:.1} deg",
+        depth_max / MM,
+        theta_max.to_degrees()
+    );
+    println!("# over-stressed depth per azimuth (theta_deg: depth_mm):");
+    for (t, d) in thetas.iter().zip(&depth_mm) {
+        println!("#   {}: {:.4}", num(*t), d);
+    }
+    println!("r_mm,theta_deg,sigma_r_mpa,sigma_theta_mpa,tau_rtheta_mpa,overstress_mpa,failed");
+    for (r, t, s, o) in &rows {
+        println!(
+            "{},{},{:.6},{:.6},{:.6},{:.6},{}",
+            num(*r),
+            num(*t),
+            s.sigma_r / MPA,
+            s.sigma_theta / MPA,
+            s.tau_rtheta / MPA,
+            o / MPA,
+            *o >= 0.0
+        );
+    }
+    Ok(())
 }
