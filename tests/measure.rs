@@ -860,6 +860,11 @@ fn timing_324_spheres_40k_balls() {
                     .sum::<u64>();
             }
             let full = t.elapsed().as_secs_f64() / reps as f64;
+            let t = std::time::Instant::now();
+            for _ in 0..reps {
+                acc += set.build_index(&view).len() as u64;
+            }
+            let build = t.elapsed().as_secs_f64() / reps as f64;
             let index = set.build_index(&view);
             let t = std::time::Instant::now();
             for _ in 0..reps {
@@ -871,8 +876,9 @@ fn timing_324_spheres_40k_balls() {
             }
             let cheap_idx = t.elapsed().as_secs_f64() / reps as f64;
             println!(
-                "{threads} thread(s): cheap {:.3} ms, cheap with prebuilt index {:.3} ms, full {:.3} ms (checksum {acc})",
+                "{threads} thread(s): cheap {:.3} ms, index build {:.3} ms, cheap with prebuilt index {:.3} ms, full {:.3} ms (checksum {acc})",
                 cheap * 1e3,
+                build * 1e3,
                 cheap_idx * 1e3,
                 full * 1e3
             );

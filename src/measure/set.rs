@@ -16,7 +16,9 @@ pub struct ParticleView<'a> {
 }
 
 /// One active ball–ball contact (linear + bond force together). `force_on_b` acts on ball b;
-/// ball a gets the opposite. Ball order within a contact is arbitrary.
+/// ball a gets the opposite. Ball order within a contact is arbitrary. Pass only active
+/// contacts (bonded, or overlap U ≥ 0, spec §5): every sample counts in the coordination
+/// number.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ContactSample {
     pub a: u32,
@@ -27,7 +29,8 @@ pub struct ContactSample {
     pub force_on_b: DVec3,
 }
 
-/// One active ball–wall contact; `force_on_ball` is the wall's force on the ball.
+/// One active ball–wall contact; `force_on_ball` is the wall's force on the ball. Wall
+/// contacts enter the stress sum and the coordination number, not the porosity.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct WallContactSample {
     pub ball: u32,
