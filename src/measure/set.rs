@@ -81,7 +81,7 @@ pub struct MeasureOptions {
     /// (PFC 5+ form, default). `false` gives the PFC 4 form (spec §5,
     /// `porosity_overlap_correction`).
     pub overlap_correction: bool,
-    /// [CHOICE, default `None`] Measure porosity only on sphere ∩ flow domain, by quadrature
+    /// \[CHOICE, default `None`\] Measure porosity only on sphere ∩ flow domain, by quadrature
     /// over about 10⁴ fixed sample points per sphere (spec §5). Spheres wholly inside the
     /// domain keep the exact formula.
     pub clip_to_flow_domain: Option<FlowDomain>,
