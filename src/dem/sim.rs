@@ -245,6 +245,12 @@ impl Simulation {
         self.bonds.iter().filter(|b| b.is_intact()).count()
     }
 
+    /// Rebuilds the neighbour list now, keeping contact history. Results do not change:
+    /// tests use it to show that history survives rebuilds.
+    pub fn force_rebuild(&mut self) {
+        self.rebuild();
+    }
+
     /// Number of neighbour-list rebuilds so far (not saved).
     pub fn rebuilds(&self) -> u64 {
         self.scratch.nbr.rebuilds
@@ -804,34 +810,47 @@ impl Simulation {
         c
     }
 
-    /// A 64-bit FNV-1a hash of ids, positions, velocities, spins and bond states: equal
-    /// hashes mean (with overwhelming likelihood) bit-identical states.
+    /// A 64-bit FNV-1a hash of the physical state: balls (id, position, velocity, spin) in
+    /// id order, the shear history of touching pairs and the intact bonds in (id, id) order,
+    /// wall positions and time. It ignores bookkeeping (list order, rebuild timing), so equal
+    /// physics gives equal hashes; it does not depend on the thread count.
     pub fn state_hash(&self) -> u64 {
         let mut h = Fnv::default();
         let p = &self.particles;
-        for i in 0..p.len() {
+        let mut order: Vec<usize> = (0..p.len()).collect();
+        order.sort_unstable_by_key(|&i| p.id[i]);
+        for &i in &order {
             h.u64(p.id[i]);
             h.v(p.pos[i]);
             h.v(p.vel[i]);
             h.v(p.omega[i]);
         }
-        for b in &self.bonds {
-            h.u64(b.a as u64 | ((b.b as u64) << 32));
-            h.u64(b.state as u64);
+        let mut hist: Vec<(u64, u64, DVec3)> = self
+            .pairs
+            .iter()
+            .filter(|q| q.fs != DVec3::ZERO)
+            .map(|q| (p.id[q.a as usize], p.id[q.b as usize], q.fs))
+            .collect();
+        hist.sort_unstable_by_key(|&(a, b, _)| (a, b));
+        for (a, b, fs) in hist {
+            h.u64(a);
+            h.u64(b);
+            h.v(fs);
+        }
+        let mut bonds: Vec<&Bond> = self.bonds.iter().filter(|b| b.is_intact()).collect();
+        bonds.sort_unstable_by_key(|b| (p.id[b.a as usize], p.id[b.b as usize]));
+        for b in bonds {
+            h.u64(p.id[b.a as usize]);
+            h.u64(p.id[b.b as usize]);
             h.f(b.fn_);
             h.v(b.fs);
             h.v(b.mt);
             h.v(b.mb);
         }
-        for q in &self.pairs {
-            h.v(q.fs);
-        }
         for w in &self.walls {
-            if let super::wall::WallShape::Plane { point, .. } = w.shape {
-                h.v(point);
-            }
-            if let super::wall::WallShape::Cylinder { radius, .. } = w.shape {
-                h.f(radius);
+            match w.shape {
+                super::wall::WallShape::Plane { point, .. } => h.v(point),
+                super::wall::WallShape::Cylinder { radius, .. } => h.f(radius),
             }
         }
         h.f(self.time);

@@ -78,10 +78,8 @@ pub struct Wall {
     /// Distance moved since the last neighbour rebuild (m).
     pub(crate) moved: f64,
     /// Balls that may touch the wall before the next rebuild (indices, ascending).
-    #[serde(skip)]
     pub(crate) candidates: Vec<u32>,
     /// Normal force on each candidate in the last step (N).
-    #[serde(skip)]
     pub(crate) cand_force: Vec<f64>,
 }
 

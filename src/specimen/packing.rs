@@ -42,9 +42,29 @@ impl GrowParams {
             r_min: 0.4e-3,
             r_max: 1.3e-3,
             seed,
-            stages: 5,
-            steps_per_stage: 600,
+            stages: 10,
+            steps_per_stage: 300,
             settle_steps: 1500,
+        }
+    }
+
+    /// A cube holding `count` balls with radii U(0.4, 1.3) mm at porosity `porosity`
+    /// (spec §4.1 step 2 solved for the volume).
+    pub fn cube(count: usize, porosity: f64, seed: u64) -> Self {
+        let (a, b) = (0.4e-3f64, 1.3e-3f64);
+        let mean_r3 = (b.powi(4) - a.powi(4)) / (4.0 * (b - a));
+        let solid = count as f64 * 4.0 / 3.0 * std::f64::consts::PI * mean_r3;
+        let edge = (solid / (1.0 - porosity)).cbrt();
+        Self {
+            lo: DVec3::ZERO,
+            hi: DVec3::splat(edge),
+            count,
+            r_min: a,
+            r_max: b,
+            seed,
+            stages: 10,
+            steps_per_stage: 200,
+            settle_steps: 1000,
         }
     }
 }
