@@ -13,6 +13,7 @@ pub mod analytical;
 pub mod bench;
 pub mod dem;
 pub mod flow;
+pub mod fsutil;
 pub mod measure;
 pub mod specimen;
 pub mod units;

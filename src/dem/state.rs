@@ -2,8 +2,9 @@
 //! bit-identically to one that never stopped. The file starts with a magic string and a
 //! format version so that a file of another version is refused with a clear message.
 
-use std::io::Write;
 use std::path::Path;
+
+use crate::fsutil::write_atomic;
 
 use super::sim::Simulation;
 use super::DemError;
@@ -56,7 +57,7 @@ impl Simulation {
 
     /// Writes the state to `path` atomically (a temporary file, then a rename).
     pub fn save(&self, path: &Path) -> Result<(), DemError> {
-        write_atomic(path, &self.to_bytes())
+        write_atomic(path, &self.to_bytes()).map_err(DemError::Io)
     }
 
     /// Reads a state saved by [`Simulation::save`].
@@ -65,24 +66,4 @@ impl Simulation {
             .map_err(|e| DemError::Format(format!("cannot read {}: {e}", path.display())))?;
         Self::from_bytes(&bytes)
     }
-}
-
-/// Writes `data` to `path` through a temporary file in the same folder and a rename, so a
-/// crash never leaves a half-written file under the final name.
-pub fn write_atomic(path: &Path, data: &[u8]) -> Result<(), DemError> {
-    let dir = path.parent().filter(|d| !d.as_os_str().is_empty());
-    let name = path
-        .file_name()
-        .ok_or_else(|| DemError::Format(format!("{} is not a file path", path.display())))?;
-    let tmp = match dir {
-        Some(d) => d.join(format!(".{}.tmp", name.to_string_lossy())),
-        None => Path::new(&format!(".{}.tmp", name.to_string_lossy())).to_path_buf(),
-    };
-    {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(data)?;
-        f.sync_all()?;
-    }
-    std::fs::rename(&tmp, path)?;
-    Ok(())
 }
