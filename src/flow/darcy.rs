@@ -190,7 +190,11 @@ impl DarcySolver {
                 );
                 // Tangential edge at (radial side x, z side y).
                 let [lo, hi] = rr[x];
-                push(node(x, 0, y), node(x, 1, y), (hi / lo).ln() * (0.5 * dz) / dth);
+                push(
+                    node(x, 0, y),
+                    node(x, 1, y),
+                    (hi / lo).ln() * (0.5 * dz) / dth,
+                );
                 // Vertical edge at (radial side x, θ side y).
                 push(
                     node(x, y, 0),
@@ -239,8 +243,9 @@ impl DarcySolver {
         }
 
         let (symbolic, l_values, mem) = if n_unknowns > 0 {
-            let pattern =
-                SymbolicSparseColMatRef::new_checked(n_unknowns, n_unknowns, &col_ptr, None, &row_idx);
+            let pattern = SymbolicSparseColMatRef::new_checked(
+                n_unknowns, n_unknowns, &col_ptr, None, &row_idx,
+            );
             let symbolic = factorize_symbolic_cholesky(
                 pattern,
                 Side::Lower,
@@ -329,7 +334,14 @@ impl DarcySolver {
         p_outer: f64,
         field: &mut PressureField,
     ) -> Result<FlowRates, FlowError> {
-        self.solve(grid, f64::INFINITY, BlockRates::NONE, p_inner, p_outer, field)
+        self.solve(
+            grid,
+            f64::INFINITY,
+            BlockRates::NONE,
+            p_inner,
+            p_outer,
+            field,
+        )
     }
 
     fn check_inputs(
@@ -340,7 +352,9 @@ impl DarcySolver {
         p_outer: f64,
         field: &PressureField,
     ) -> Result<(), FlowError> {
-        if grid.n_nodes() != self.n_nodes || grid.n_blocks() != self.n_blocks || grid.nr() != self.nr
+        if grid.n_nodes() != self.n_nodes
+            || grid.n_blocks() != self.n_blocks
+            || grid.nr() != self.nr
         {
             return Err(FlowError::SolveFailed(
                 "grid does not match the one the solver was built for".into(),
@@ -438,7 +452,13 @@ impl DarcySolver {
         for (n, &u) in self.unknown.iter().enumerate() {
             if u != NONE {
                 self.values[self.diag_pos[u]] += self.storage_coef[n];
-                self.rhs[u] = self.storage_coef[n] * field.nodal[n] - self.source[n];
+                // Skip 0·P^m so a steady solve never reads the previous field.
+                let stored = if steady {
+                    0.0
+                } else {
+                    self.storage_coef[n] * field.nodal[n]
+                };
+                self.rhs[u] = stored - self.source[n];
             }
         }
         for e in &self.edges {
@@ -464,7 +484,8 @@ impl DarcySolver {
 
         if let Some(symbolic) = &self.symbolic {
             let n = self.rhs.len();
-            let pattern = SymbolicSparseColMatRef::new_checked(n, n, &self.col_ptr, None, &self.row_idx);
+            let pattern =
+                SymbolicSparseColMatRef::new_checked(n, n, &self.col_ptr, None, &self.row_idx);
             let a = SparseColMatRef::new(pattern, &self.values);
             let llt = symbolic
                 .factorize_numeric_llt::<f64>(
@@ -495,10 +516,18 @@ impl DarcySolver {
         let mut storage = 0.0;
         for n in 0..self.n_nodes {
             let u = self.unknown[n];
-            let new = if u != NONE { self.rhs[u] } else { bc(self.ring[n]) };
-            let old = field.nodal[n];
-            storage += self.storage_coef[n] * (new - old) + self.source[n];
-            self.net_flux[n] = -(self.storage_coef[n] * (new - old) + self.source[n]);
+            let new = if u != NONE {
+                self.rhs[u]
+            } else {
+                bc(self.ring[n])
+            };
+            let stored = if steady {
+                self.source[n]
+            } else {
+                self.storage_coef[n] * (new - field.nodal[n]) + self.source[n]
+            };
+            storage += stored;
+            self.net_flux[n] = -stored;
             field.nodal[n] = new;
         }
         field.p_inner = p_inner;

@@ -138,13 +138,21 @@ impl FlowParams {
             return Err(invalid("height", self.height, "finite and > 0"));
         }
         if !(self.permeability.is_finite() && self.permeability > 0.0) {
-            return Err(invalid("permeability", self.permeability, "finite and > 0 (m²)"));
+            return Err(invalid(
+                "permeability",
+                self.permeability,
+                "finite and > 0 (m²)",
+            ));
         }
         if !(self.porosity > 0.0 && self.porosity < 1.0) {
             return Err(invalid("porosity", self.porosity, "in (0, 1)"));
         }
         if !(self.viscosity.is_finite() && self.viscosity > 0.0) {
-            return Err(invalid("viscosity", self.viscosity, "finite and > 0 (Pa·s)"));
+            return Err(invalid(
+                "viscosity",
+                self.viscosity,
+                "finite and > 0 (Pa·s)",
+            ));
         }
         if !(self.compressibility.is_finite() && self.compressibility > 0.0) {
             return Err(invalid(
@@ -377,7 +385,8 @@ impl Grid {
         let zc = z.clamp(self.z_nodes[0], self.z_nodes[self.nz()]);
         let nz = self.nz();
         let k = (self.z_nodes.partition_point(|&zk| zk <= zc).max(1) - 1).min(nz - 1);
-        let zeta = ((zc - self.z_nodes[k]) / (self.z_nodes[k + 1] - self.z_nodes[k])).clamp(0.0, 1.0);
+        let zeta =
+            ((zc - self.z_nodes[k]) / (self.z_nodes[k + 1] - self.z_nodes[k])).clamp(0.0, 1.0);
         Location::Block(BlockLocation {
             ijk: [i, j, k],
             block: self.block_index(i, j, k),
@@ -411,8 +420,13 @@ impl Grid {
             _ => {
                 let t = ((theta / self.dtheta).floor() as usize).min(self.ntheta() - 1);
                 let zc = z.clamp(self.z_nodes[0], self.z_nodes[self.nz()]);
-                let k = (self.z_nodes.partition_point(|&zk| zk <= zc).max(1) - 1).min(self.nz() - 1);
-                let i = if r <= self.params.r_inner { 0 } else { self.nr() - 1 };
+                let k =
+                    (self.z_nodes.partition_point(|&zk| zk <= zc).max(1) - 1).min(self.nz() - 1);
+                let i = if r <= self.params.r_inner {
+                    0
+                } else {
+                    self.nr() - 1
+                };
                 self.block_index(i, t, k)
             }
         }
@@ -461,5 +475,68 @@ impl Grid {
             }
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn indexing_round_trips_and_wraps_theta() {
+        let g = Grid::new(&FlowParams::default()).unwrap();
+        assert_eq!((g.n_blocks(), g.n_nodes()), (324, 540));
+        for b in 0..g.n_blocks() {
+            let [i, j, k] = g.block_ijk(b);
+            assert_eq!(g.block_index(i, j, k), b);
+        }
+        for n in 0..g.n_nodes() {
+            let [i, j, k] = g.node_ijk(n);
+            assert_eq!(g.node_index(i, j, k), n);
+        }
+        assert_eq!(g.node_index(3, 18, 1), g.node_index(3, 0, 1));
+        // Box default: first ring 8 → 10.0 mm (spec §6.2).
+        assert!((g.radii()[1] - 8e-3 * 7.5f64.powf(1.0 / 9.0)).abs() < 1e-15);
+        assert!((g.radii()[1] * 1e3 - 10.0).abs() < 0.05);
+    }
+
+    #[test]
+    fn locate_finds_the_block_of_its_centre_and_handles_the_edges() {
+        let p = FlowParams {
+            center: [0.01, -0.02],
+            z0: 0.1,
+            ..FlowParams::default()
+        };
+        let g = Grid::new(&p).unwrap();
+        let total: f64 = (0..g.n_blocks()).map(|b| g.block_volume(b)).sum();
+        let exact = std::f64::consts::PI * (p.r_outer.powi(2) - p.r_inner.powi(2)) * p.height;
+        assert!((total - exact).abs() < 1e-12 * exact);
+        for b in 0..g.n_blocks() {
+            match g.locate(g.block_centre(b)) {
+                Location::Block(l) => {
+                    assert_eq!(l.block, b);
+                    assert!((l.eta - 0.5).abs() < 1e-9 && (l.zeta - 0.5).abs() < 1e-9);
+                    assert!((l.xi - 0.5).abs() < 1e-9);
+                }
+                other => panic!("block {b}: {other:?}"),
+            }
+            assert_eq!(g.block_containing(g.block_centre(b)), Some(b));
+        }
+        let c = DVec3::new(0.01, -0.02, 0.105);
+        assert_eq!(g.locate(c + DVec3::X * 7.9e-3), Location::Hole);
+        assert_eq!(g.locate(c + DVec3::X * 60.1e-3), Location::Outside);
+        // r = R0 exactly is inside (ring nr − 1, ξ = 1); z is clamped.
+        match g.locate(g.cartesian(p.r_outer, 0.3, 1.0)) {
+            Location::Block(l) => {
+                assert_eq!(l.ijk[0], 8);
+                assert!((l.xi - 1.0).abs() < 1e-9 && l.zeta == 1.0 && l.ijk[2] == 1);
+            }
+            other => panic!("{other:?}"),
+        }
+        assert_eq!(g.nearest_block(c + DVec3::X * 1e-3), g.block_index(0, 0, 0));
+        assert_eq!(
+            g.nearest_block(c + DVec3::new(0.0, -0.07, -1.0)),
+            g.block_index(8, 13, 0)
+        );
     }
 }

@@ -62,7 +62,11 @@ impl PermeabilityParams {
             return Err(invalid("k_max", self.k_max, "finite and > 0 (m²)"));
         }
         if !(self.assigned_porosity > 0.0 && self.assigned_porosity < 1.0) {
-            return Err(invalid("assigned_porosity", self.assigned_porosity, "in (0, 1)"));
+            return Err(invalid(
+                "assigned_porosity",
+                self.assigned_porosity,
+                "in (0, 1)",
+            ));
         }
         if !(self.strain_guard > 0.0 && self.strain_guard < 1.0) {
             return Err(invalid("strain_guard", self.strain_guard, "in (0, 1)"));

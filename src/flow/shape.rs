@@ -60,7 +60,9 @@ impl PressureField {
     /// Used to test interpolation against analytic fields.
     pub fn from_fn(grid: &Grid, p_inner: f64, p_outer: f64, f: impl Fn(DVec3) -> f64) -> Self {
         Self {
-            nodal: (0..grid.n_nodes()).map(|n| f(grid.node_position(n))).collect(),
+            nodal: (0..grid.n_nodes())
+                .map(|n| f(grid.node_position(n)))
+                .collect(),
             p_inner,
             p_outer,
         }
