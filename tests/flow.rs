@@ -14,6 +14,34 @@ use sanding::flow::{
 };
 use sanding::units::{CM3_PER_S, DARCY, MM, MPA};
 
+/// Counts heap allocations per thread, to check that a solve in a loop does not allocate.
+struct CountingAlloc;
+
+thread_local! {
+    static ALLOCS: std::cell::Cell<usize> = const { std::cell::Cell::new(0) };
+}
+
+unsafe impl std::alloc::GlobalAlloc for CountingAlloc {
+    unsafe fn alloc(&self, layout: std::alloc::Layout) -> *mut u8 {
+        let _ = ALLOCS.try_with(|c| c.set(c.get() + 1));
+        unsafe { std::alloc::System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: std::alloc::Layout) {
+        unsafe { std::alloc::System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: std::alloc::Layout, new: usize) -> *mut u8 {
+        let _ = ALLOCS.try_with(|c| c.set(c.get() + 1));
+        unsafe { std::alloc::System.realloc(ptr, layout, new) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: CountingAlloc = CountingAlloc;
+
+fn allocations() -> usize {
+    ALLOCS.with(|c| c.get())
+}
+
 fn rng() -> Pcg64 {
     Pcg64::seed_from_u64(0x5eed_f10e)
 }
@@ -398,7 +426,11 @@ fn paper_grid_solve_time() {
         strain_rate: &strain,
         ..Default::default()
     };
+    solver
+        .step(&grid, 1e-3, rates, 0.0, params.p_outer, &mut field)
+        .unwrap();
     let n = 2000;
+    let a0 = allocations();
     let t0 = std::time::Instant::now();
     for _ in 0..n {
         solver
@@ -406,6 +438,18 @@ fn paper_grid_solve_time() {
             .unwrap();
     }
     let per = t0.elapsed().as_secs_f64() / n as f64;
+    assert_eq!(allocations() - a0, 0, "a step allocated");
+    // The per-ball seepage evaluation does not allocate either.
+    let a0 = allocations();
+    let f = seepage_force(
+        &grid,
+        &field,
+        DVec3::new(0.02, 0.01, 7e-3),
+        1e-3,
+        SeepageScale::Terzaghi,
+    );
+    assert_eq!(allocations() - a0, 0);
+    assert!(f.is_finite() && f.length() > 0.0);
     println!(
         "9x18x2 grid (432 unknowns): {:.1} µs per assemble + factorise + solve",
         per * 1e6
