@@ -215,6 +215,16 @@ fn paper_box_case_gives_11_5_cm3_per_s() {
 }
 
 #[test]
+fn single_ring_grid_has_no_unknowns_and_still_gives_eq19() {
+    let params = FlowParams {
+        nr: 1,
+        ..FlowParams::default()
+    };
+    let (_, _, q) = steady(&params);
+    assert!(rel(q.inner, eq19(&params)) < 1e-12 && rel(q.outer, eq19(&params)) < 1e-12);
+}
+
+#[test]
 fn two_zone_sanded_ring_matches_series_formula() {
     let params = FlowParams::default();
     let mut grid = Grid::new(&params).unwrap();

@@ -513,7 +513,8 @@ impl DarcySolver {
             }
         }
 
-        // Commit P^{m+1}. net_flux starts as −(storage of each CV) and then collects
+        // Commit P^{m+1}. net_flux starts as −(storage of each CV); the edge loop below adds
+        // the conductive fluxes, leaving the boundary flow at the Dirichlet nodes.
         let mut rates_out = FlowRates::default();
         let mut storage = 0.0;
         for n in 0..self.n_nodes {
