@@ -63,7 +63,7 @@ pub struct EquilibriumRatio {
 }
 
 /// One ball–ball contact or bond as seen by measurement: total (linear + bond) force.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ContactSample {
     pub a: u32,
     pub b: u32,
@@ -73,10 +73,9 @@ pub struct ContactSample {
 }
 
 /// One ball–wall contact as seen by measurement.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct WallContactSample {
     pub ball: u32,
-    pub wall: u32,
     pub point: DVec3,
     pub force_on_ball: DVec3,
 }
@@ -784,13 +783,12 @@ impl Simulation {
     pub fn wall_contact_samples(&self) -> Vec<WallContactSample> {
         let p = &self.particles;
         let mut out = Vec::new();
-        for (wi, w) in self.walls.iter().enumerate() {
+        for w in &self.walls {
             for (&i, &f) in w.candidates.iter().zip(&w.cand_force) {
                 if f > 0.0 {
                     let (gap, dir) = w.gap(p.pos[i as usize], p.radius[i as usize]);
                     out.push(WallContactSample {
                         ball: i,
-                        wall: wi as u32,
                         point: p.pos[i as usize] - dir * (p.radius[i as usize] + 0.5 * gap),
                         force_on_ball: dir * f,
                     });

@@ -15,28 +15,10 @@ pub struct ParticleView<'a> {
     pub radius: &'a [f64],
 }
 
-/// One active ball–ball contact (linear + bond force together). `force_on_b` acts on ball b;
-/// ball a gets the opposite. Ball order within a contact is arbitrary. Pass only active
-/// contacts (bonded, or overlap U ≥ 0, spec §5): every sample counts in the coordination
-/// number.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct ContactSample {
-    pub a: u32,
-    pub b: u32,
-    /// Contact point. For overlapping balls it must lie inside ball a (any point of the overlap
-    /// region does); the porosity lens search relies on it.
-    pub point: DVec3,
-    pub force_on_b: DVec3,
-}
-
-/// One active ball–wall contact; `force_on_ball` is the wall's force on the ball. Wall
-/// contacts enter the stress sum and the coordination number, not the porosity.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct WallContactSample {
-    pub ball: u32,
-    pub point: DVec3,
-    pub force_on_ball: DVec3,
-}
+/// Contacts as the DEM engine reports them ([`crate::dem::Simulation::contact_samples`]):
+/// pass only active contacts (bonded, or overlap U ≥ 0, spec §5), since every sample counts
+/// in the coordination number.
+pub use crate::dem::{ContactSample, WallContactSample};
 
 /// A measurement sphere (spec §5).
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
