@@ -59,6 +59,11 @@ proptest! {
         sim.add_ball(xa, ra, &m).unwrap();
         sim.add_ball(xa + n * dist, rb, &m).unwrap();
         sim.install_bond(0, 1, lambda, &BondMaterial { tensile_strength: 1e12, shear_strength: 1e12, ..BondMaterial::default() }).unwrap();
+        // Heavy balls keep the imposed motion: the test is about forces, not dynamics.
+        for i in 0..2 {
+            sim.particles.mass[i] *= 1e12;
+            sim.particles.inertia[i] *= 1e12;
+        }
         sim.update_timestep();
         for _ in 0..steps {
             let p = &mut sim.particles;

@@ -672,6 +672,91 @@ impl Simulation {
         Ok(mass)
     }
 
+    /// Scales the stiffness of the marked balls by `factor` (drilling, spec §4.4): their
+    /// `kn`, `ks`, the stored shear force of their contacts in proportion to the new shear
+    /// stiffness, and for each intact bond touching them its stiffness, stored force and
+    /// moment, and strengths, so that the bond unloads without breaking spuriously.
+    pub fn soften_balls(&mut self, mark: &[bool], factor: f64) -> Result<(), DemError> {
+        if !(factor > 0.0 && factor <= 1.0) {
+            return Err(DemError::invalid("softening factor", factor, "(0, 1]"));
+        }
+        if mark.len() != self.particles.len() {
+            return Err(DemError::Invalid {
+                field: "soften mask".into(),
+                message: format!(
+                    "has {} entries for {} balls",
+                    mark.len(),
+                    self.particles.len()
+                ),
+            });
+        }
+        let p = &mut self.particles;
+        for q in &mut self.pairs {
+            let (a, b) = (q.a as usize, q.b as usize);
+            if mark[a] || mark[b] {
+                let old = series(p.ks[a], p.ks[b]);
+                let sa = if mark[a] { factor } else { 1.0 };
+                let sb = if mark[b] { factor } else { 1.0 };
+                let new = series(p.ks[a] * sa, p.ks[b] * sb);
+                if old > 0.0 {
+                    q.fs *= new / old;
+                }
+            }
+        }
+        for ((kn, ks), _) in
+            p.kn.iter_mut()
+                .zip(p.ks.iter_mut())
+                .zip(mark)
+                .filter(|(_, &m)| m)
+        {
+            *kn *= factor;
+            *ks *= factor;
+        }
+        for b in &mut self.bonds {
+            if b.is_intact() && (mark[b.a as usize] || mark[b.b as usize]) {
+                b.kn *= factor;
+                b.ks *= factor;
+                b.fn_ *= factor;
+                b.fs *= factor;
+                b.mt *= factor;
+                b.mb *= factor;
+                b.sigma_c *= factor;
+                b.tau_c *= factor;
+            }
+        }
+        Ok(())
+    }
+
+    /// Number of active contacts (touching pairs, intact bonds of non-touching pairs and
+    /// wall contacts) of each ball, from the current positions.
+    pub fn contact_numbers(&self) -> Vec<u32> {
+        let p = &self.particles;
+        let mut c = vec![0u32; p.len()];
+        let mut touching = HashSet::new();
+        for q in &self.pairs {
+            let (a, b) = (q.a as usize, q.b as usize);
+            if (p.pos[b] - p.pos[a]).length() < p.radius[a] + p.radius[b] {
+                c[a] += 1;
+                c[b] += 1;
+                touching.insert((q.a, q.b));
+            }
+        }
+        for bd in self.bonds.iter().filter(|b| b.is_intact()) {
+            if !touching.contains(&(bd.a, bd.b)) {
+                c[bd.a as usize] += 1;
+                c[bd.b as usize] += 1;
+            }
+        }
+        for w in &self.walls {
+            for &i in &w.candidates {
+                if w.gap(p.pos[i as usize], p.radius[i as usize]).0 < 0.0 {
+                    c[i as usize] += 1;
+                }
+            }
+        }
+        c
+    }
+
     /// Reorders the balls in memory along a space-filling curve for cache locality.
     /// Ids, history and results are unchanged: sums follow ids, not indices.
     pub fn reorder_spatially(&mut self) {

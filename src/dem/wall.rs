@@ -193,13 +193,16 @@ impl Wall {
     }
 }
 
+/// Distance between two plane walls measured along the first one's normal (m).
+pub fn plane_gap(lo: &Wall, hi: &Wall) -> f64 {
+    let (plo, nlo) = lo.offset();
+    let (phi, _) = hi.offset();
+    (phi - plo).dot(nlo).abs()
+}
+
 /// Contact area of wall `w` given all walls (m²).
 pub fn wall_area(walls: &[Wall], w: usize) -> f64 {
-    let gap = |lo: usize, hi: usize| -> f64 {
-        let (plo, nlo) = walls[lo].offset();
-        let (phi, _) = walls[hi].offset();
-        (phi - plo).dot(nlo).abs()
-    };
+    let gap = |lo: usize, hi: usize| -> f64 { plane_gap(&walls[lo], &walls[hi]) };
     match walls[w].area {
         WallArea::Fixed(a) => a,
         WallArea::BoxFace([a, b, c, d]) => gap(a, b) * gap(c, d),

@@ -1,4 +1,247 @@
-//! Synthetic sandstone specimens (spec §4): packing generation, compaction, bonding,
-//! drilling. This first part holds the packing generators.
+//! Synthetic sandstone specimens (paper §3.2, §4.1; spec §2.4–§2.5, §4): generation by
+//! radius expansion, compaction by servo walls to the in-situ stresses, partial bonding,
+//! borehole drilling, and saving a prepared specimen so that one specimen serves many runs.
+//!
+//! A [`Specimen`] is a DEM [`Simulation`](crate::dem::Simulation) plus what the workflow knows
+//! about it: its shape, which walls bound it, the borehole axis, the masses for accounting and
+//! a log of the stages that made it.
 
+mod bonding;
+mod compact;
+mod drill;
+mod file;
+mod generate;
 pub mod packing;
+
+pub use bonding::{bond, BondingParams};
+pub use compact::{cycle_to_equilibrium, load, EquilibriumCriterion, EquilibriumOutcome, Loading};
+pub use drill::{drill, DrillParams, DrillReport};
+pub use file::SPECIMEN_FORMAT_VERSION;
+pub use generate::{generate, GenerationParams, ShapeParams};
+
+use glam::DVec2;
+use serde::{Deserialize, Serialize};
+
+use crate::dem::Simulation;
+
+/// Geometry of a specimen (m). The box spans `[0, size]`; the cylinder has its axis at the
+/// origin and spans `0 ≤ z ≤ height`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub enum Shape {
+    /// Six planar walls, indices 0..6 in the order x−, x+, y−, y+, z−, z+.
+    Box { size: [f64; 3] },
+    /// Outer cylindrical wall (index 0) and two platens (1 bottom, 2 top).
+    Cylinder { radius: f64, height: f64 },
+}
+
+impl Shape {
+    /// The vertical borehole axis: the centre of the box or the cylinder axis.
+    pub fn axis(&self) -> DVec2 {
+        match *self {
+            Shape::Box { size } => DVec2::new(0.5 * size[0], 0.5 * size[1]),
+            Shape::Cylinder { .. } => DVec2::ZERO,
+        }
+    }
+    /// Height (m).
+    pub fn height(&self) -> f64 {
+        match *self {
+            Shape::Box { size } => size[2],
+            Shape::Cylinder { height, .. } => height,
+        }
+    }
+    /// Largest hole radius that leaves material around it (m).
+    pub fn max_hole_radius(&self) -> f64 {
+        match *self {
+            Shape::Box { size } => 0.5 * size[0].min(size[1]),
+            Shape::Cylinder { radius, .. } => radius,
+        }
+    }
+}
+
+/// One stage of specimen preparation, for the log.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StageRecord {
+    pub stage: String,
+    pub steps: u64,
+    pub seconds: f64,
+    pub detail: String,
+}
+
+/// A prepared (or partly prepared) specimen.
+#[derive(Clone, Debug)]
+pub struct Specimen {
+    pub sim: Simulation,
+    pub shape: Shape,
+    /// Borehole axis (m).
+    pub axis: DVec2,
+    /// Radius of the drilled hole (m), once drilled.
+    pub hole_radius: Option<f64>,
+    /// Physical mass of the balls after generation (kg).
+    pub initial_mass: f64,
+    /// Mass removed by drilling (kg).
+    pub drilled_mass: f64,
+    /// The preparation stages so far.
+    pub log: Vec<StageRecord>,
+}
+
+impl Specimen {
+    /// Current volume enclosed by the walls (m³).
+    pub fn volume(&self) -> f64 {
+        let w = &self.sim.walls;
+        match self.shape {
+            Shape::Box { .. } => {
+                let gap = |lo: usize, hi: usize| crate::dem::wall::plane_gap(&w[lo], &w[hi]);
+                gap(0, 1) * gap(2, 3) * gap(4, 5)
+            }
+            Shape::Cylinder { .. } => {
+                let h = crate::dem::wall::plane_gap(&w[1], &w[2]);
+                match w[0].shape {
+                    crate::dem::WallShape::Cylinder { radius, .. } => {
+                        std::f64::consts::PI * radius * radius * h
+                    }
+                    _ => 0.0,
+                }
+            }
+        }
+    }
+
+    /// Porosity of the whole specimen: 1 − (ball volume) / (volume inside the walls, less the
+    /// hole). Overlaps are not subtracted, as in PFC 4's specimen porosity; at the seating
+    /// stress they are negligible.
+    pub fn porosity(&self) -> f64 {
+        let solid: f64 = self
+            .sim
+            .particles
+            .radius
+            .iter()
+            .map(|r| 4.0 / 3.0 * std::f64::consts::PI * r * r * r)
+            .sum();
+        let hole = self
+            .hole_radius
+            .map_or(0.0, |r| std::f64::consts::PI * r * r * self.shape.height());
+        1.0 - solid / (self.volume() - hole)
+    }
+
+    /// Measurement spheres on the mid-plane, each kept `2 r_max` clear of every wall and of
+    /// the hole, as large as the height allows and packed edge to edge.
+    pub fn interior_spheres(&self) -> Vec<crate::measure::MeasureSphere> {
+        use crate::measure::MeasureSphere;
+        use glam::DVec3;
+        let p = &self.sim.particles;
+        let rmax = p.radius.iter().cloned().fold(0.0, f64::max);
+        let w = &self.sim.walls;
+        let plane = |k: usize| match w[k].shape {
+            crate::dem::WallShape::Plane { point, .. } => point,
+            _ => DVec3::ZERO,
+        };
+        let (lo, hi, round) = match self.shape {
+            Shape::Box { .. } => (
+                DVec3::new(plane(0).x, plane(2).y, plane(4).z),
+                DVec3::new(plane(1).x, plane(3).y, plane(5).z),
+                None,
+            ),
+            Shape::Cylinder { .. } => {
+                let r = match w[0].shape {
+                    crate::dem::WallShape::Cylinder { radius, .. } => radius,
+                    _ => 0.0,
+                };
+                (
+                    DVec3::new(-r, -r, plane(1).z),
+                    DVec3::new(r, r, plane(2).z),
+                    Some(r),
+                )
+            }
+        };
+        let clear = 2.0 * rmax;
+        let rm = 0.5 * (hi.z - lo.z) - clear;
+        let mut spheres = Vec::new();
+        if rm <= rmax {
+            return spheres;
+        }
+        let zc = 0.5 * (lo.z + hi.z);
+        let hole = self.hole_radius.unwrap_or(0.0);
+        let step = 2.0 * rm;
+        let mut y = lo.y + clear + rm;
+        while y <= hi.y - clear - rm {
+            let mut x = lo.x + clear + rm;
+            while x <= hi.x - clear - rm {
+                let rho = (glam::DVec2::new(x, y) - self.axis).length();
+                let ok_round = round.is_none_or(|r| rho + rm + clear <= r);
+                let ok_hole = hole == 0.0 || rho - rm - clear >= hole;
+                if ok_round && ok_hole {
+                    spheres.push(MeasureSphere {
+                        centre: DVec3::new(x, y, zc),
+                        radius: rm,
+                    });
+                }
+                x += step;
+            }
+            y += step;
+        }
+        spheres
+    }
+
+    /// Evaluates measurement spheres on the current state (spec §5).
+    pub fn measure(
+        &self,
+        spheres: Vec<crate::measure::MeasureSphere>,
+    ) -> Vec<crate::measure::SphereMeasurement> {
+        use crate::measure::{MeasureOptions, MeasureSet, ParticleView};
+        let p = &self.sim.particles;
+        let set = MeasureSet::new(spheres, MeasureOptions::default());
+        let view = ParticleView {
+            pos: &p.pos,
+            vel: &p.vel,
+            radius: &p.radius,
+        };
+        set.evaluate(
+            &view,
+            &self.sim.contact_samples(),
+            &self.sim.wall_contact_samples(),
+        )
+    }
+
+    /// Porosity away from the walls: the mean over [`Specimen::interior_spheres`]. The walls
+    /// loosen the layers next to them, so in a 15 mm slab this is the porosity of the rock;
+    /// [`Specimen::porosity`] includes the wall layers.
+    pub fn interior_porosity(&self) -> f64 {
+        let spheres = self.interior_spheres();
+        if spheres.is_empty() {
+            return self.porosity();
+        }
+        let m = self.measure(spheres);
+        m.iter().map(|s| s.porosity).sum::<f64>() / m.len() as f64
+    }
+
+    /// Mean coordination number of the balls with at least `min_contacts` contacts
+    /// (non-rattlers for `min_contacts = 2`; PFC counts wall contacts too).
+    pub fn mean_coordination(&self, min_contacts: u32) -> f64 {
+        let c = self.sim.contact_numbers();
+        let kept: Vec<u32> = c.into_iter().filter(|&k| k >= min_contacts).collect();
+        if kept.is_empty() {
+            return 0.0;
+        }
+        kept.iter().map(|&k| k as f64).sum::<f64>() / kept.len() as f64
+    }
+
+    /// Remaining physical ball mass (kg).
+    pub fn remaining_mass(&self) -> f64 {
+        self.sim.particles.total_true_mass()
+    }
+
+    pub(crate) fn record(&mut self, stage: &str, steps: u64, seconds: f64, detail: String) {
+        tracing_log(stage, &detail);
+        self.log.push(StageRecord {
+            stage: stage.into(),
+            steps,
+            seconds,
+            detail,
+        });
+    }
+}
+
+fn tracing_log(stage: &str, detail: &str) {
+    if std::env::var_os("SANDING_QUIET").is_none() {
+        eprintln!("[{stage}] {detail}");
+    }
+}
