@@ -15,5 +15,6 @@ pub mod dem;
 pub mod flow;
 pub mod fsutil;
 pub mod measure;
+pub mod output;
 pub mod specimen;
 pub mod units;

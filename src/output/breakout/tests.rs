@@ -1,0 +1,270 @@
+use super::*;
+
+const RI: f64 = 8.0 * MM;
+
+fn brk(r: f64, az_deg: f64, mode: BreakMode) -> BreakPoint {
+    let a = az_deg.to_radians();
+    BreakPoint {
+        time: 0.1,
+        pos: DVec3::new(1e-3 + r * a.cos(), -2e-3 + r * a.sin(), 0.0075),
+        mode,
+    }
+}
+
+fn hole(sigma_h_max_deg: f64) -> HoleFrame {
+    HoleFrame::new([1e-3, -2e-3], RI, sigma_h_max_deg)
+}
+
+/// 720 azimuths × 10 radii from Ri to Ri + 2.7 mm, alternating modes.
+fn uniform_ring() -> Vec<BreakPoint> {
+    let mut v = Vec::new();
+    for a in 0..720 {
+        for k in 0..10 {
+            let mode = if (a + k) % 2 == 0 {
+                BreakMode::Tension
+            } else {
+                BreakMode::Shear
+            };
+            v.push(brk(RI + k as f64 * 0.3 * MM, 0.25 + 0.5 * a as f64, mode));
+        }
+    }
+    v
+}
+
+#[test]
+fn percentile_interpolates() {
+    let mut v = vec![3.0, 1.0, 2.0, 4.0];
+    assert_eq!(percentile(&mut v, 0.0), Some(1.0));
+    assert_eq!(percentile(&mut v, 1.0), Some(4.0));
+    assert!((percentile(&mut v, 0.9).unwrap() - 3.7).abs() < 1e-12);
+    assert_eq!(percentile(&mut [], 0.5), None);
+}
+
+#[test]
+fn uniform_ring_has_equal_depths_and_unit_ratio() {
+    let breaks = uniform_ring();
+    let h = hole(0.0);
+    let depth = failed_zone_depth_mm(&breaks, &h);
+    // 200 radii per sector, 20 at each r_k: the 90th percentile is r8 + 0.1 (r9 − r8).
+    for d in &depth {
+        assert!((d - 2.43).abs() < 1e-9, "{d}");
+    }
+    let m = compute(&MetricsInput {
+        hole: h,
+        breaks: &breaks,
+        balls: &[],
+        ring: None,
+        series: &[],
+        onset: OnsetCriterion::default(),
+    });
+    assert!((m.depth_ratio_h_big_h - 1.0).abs() < 1e-9);
+    assert!((m.failed_zone_depth_max_mm - 2.43).abs() < 1e-9);
+    assert!(m.breakout_axis_strength.unwrap() < 1e-9);
+    assert_eq!(m.breakout_width_deg, Some(180.0));
+    let tot = m.angular_distribution.total();
+    assert!(tot.iter().all(|&c| c == 200));
+    assert_eq!(m.n_breaks, 7200);
+    assert!(m.wellbore_ellipse.is_none());
+    // Removal events are not cracks.
+    let mut more = breaks.clone();
+    more.push(brk(RI + 20.0 * MM, 3.0, BreakMode::Removal));
+    assert_eq!(failed_zone_depth_mm(&more, &h), depth);
+}
+
+/// A V-shaped breakout pair along σh (σ_H at 30°, σh at 120°/300°): within ±30° of the σh
+/// axis the depth falls linearly from 6 mm to 0; 10 breaks per 0.5° of azimuth; plus a
+/// sparse shallow ring (one break per 2° at 0.3 mm).
+fn v_lobes() -> Vec<BreakPoint> {
+    let mut v = Vec::new();
+    for centre in [120.0, 300.0] {
+        for a in 0..120 {
+            let delta: f64 = -30.0 + 0.25 + 0.5 * a as f64;
+            let d = 6.0 * MM * (1.0 - delta.abs() / 30.0);
+            for k in 0..10 {
+                v.push(brk(
+                    RI + d * k as f64 / 9.0,
+                    centre + delta,
+                    BreakMode::Shear,
+                ));
+            }
+        }
+    }
+    for a in 0..180 {
+        v.push(brk(RI + 0.3 * MM, 1.0 + 2.0 * a as f64, BreakMode::Tension));
+    }
+    v
+}
+
+#[test]
+fn v_shaped_lobes_give_ratio_azimuth_and_width() {
+    let breaks = v_lobes();
+    let h = hole(30.0);
+    let m = compute(&MetricsInput {
+        hole: h,
+        breaks: &breaks,
+        balls: &[],
+        ring: None,
+        series: &[],
+        onset: OnsetCriterion::default(),
+    });
+    let az = m.breakout_azimuth_deg.unwrap();
+    assert!((az - 120.0).abs() < 0.5, "azimuth {az}");
+    assert!(m.breakout_axis_strength.unwrap() > 0.5);
+    // Six lobe sectors of 200 breaks at each end plus the ring (folded 410) over a folded
+    // baseline of 10: 5 sectors between the outer centres plus 2 × 205/400 at the edges.
+    let w = m.breakout_width_deg.unwrap();
+    assert!(
+        (w - (50.0 + 10.0 * 410.0 / 400.0)).abs() < 1e-9,
+        "width {w}"
+    );
+    // Depth along σ_H is the shallow ring (0.3 mm), along σh several mm: a V, not a ring.
+    let r = m.depth_ratio_h_big_h;
+    assert!(r > 5.0, "ratio {r}");
+    let d = &m.failed_zone_depth_mm;
+    assert!(d[11] > d[10] && d[12] > d[13] && d[10] > d[9] && d[13] > d[14]);
+    assert!((d[3] - 0.3).abs() < 1e-9);
+    assert!(m.failed_zone_depth_max_mm < 6.0 && m.failed_zone_depth_max_mm > 4.0);
+}
+
+#[test]
+fn width_is_the_lobe_width_for_a_rectangular_lobe() {
+    let mut counts = vec![0u32; N_SECTORS];
+    for c in &mut counts[10..14] {
+        *c = 50;
+    }
+    assert_eq!(breakout_width_deg(&counts, 120.0), Some(40.0));
+    // The lobe straddles 0°/180°: folding and wrapping handle it.
+    let mut counts = vec![0u32; N_SECTORS];
+    for s in [16, 17, 18, 19, 34, 35, 0, 1] {
+        counts[s] = 7;
+    }
+    assert_eq!(breakout_width_deg(&counts, 179.0), Some(40.0));
+    assert_eq!(breakout_width_deg(&[0; N_SECTORS], 0.0), None);
+}
+
+fn ellipse_point(c: [f64; 2], a: f64, b: f64, phi_deg: f64, t: f64) -> [f64; 2] {
+    let (cp, sp) = (phi_deg.to_radians().cos(), phi_deg.to_radians().sin());
+    let (u, v) = (a * t.cos(), b * t.sin());
+    [c[0] + u * cp - v * sp, c[1] + u * sp + v * cp]
+}
+
+fn check_ellipse(e: &EllipseFit, c_mm: [f64; 2], a_mm: f64, b_mm: f64, phi: f64) {
+    assert!((e.center_mm[0] - c_mm[0]).abs() < 1e-6, "{e:?}");
+    assert!((e.center_mm[1] - c_mm[1]).abs() < 1e-6, "{e:?}");
+    assert!((e.semi_major_mm - a_mm).abs() < 1e-6, "{e:?}");
+    assert!((e.semi_minor_mm - b_mm).abs() < 1e-6, "{e:?}");
+    assert!((e.orientation_deg - phi).abs() < 1e-6, "{e:?}");
+    assert!((e.aspect_ratio - a_mm / b_mm).abs() < 1e-9);
+    assert!(e.rms_residual_mm < 1e-6);
+}
+
+#[test]
+fn known_ellipse_is_recovered() {
+    let c = [0.3 * MM, -0.2 * MM];
+    let pts: Vec<[f64; 2]> = (0..40)
+        .map(|i| ellipse_point(c, 10.0 * MM, 7.0 * MM, 115.0, 0.1 + i as f64 * 0.157))
+        .collect();
+    let e = fit_ellipse(&pts).unwrap();
+    check_ellipse(&e, [0.3, -0.2], 10.0, 7.0, 115.0);
+    assert_eq!(e.n_points, 40);
+    assert!(fit_ellipse(&pts[..4]).is_none());
+}
+
+#[test]
+fn cavity_wall_picks_the_innermost_balls_and_fits_the_ellipse() {
+    let h = hole(0.0);
+    let c = [0.2 * MM, 0.1 * MM];
+    let mut balls = Vec::new();
+    for i in 0..720 {
+        let t = i as f64 * std::f64::consts::TAU / 720.0;
+        let w = ellipse_point(c, 9.0 * MM, 8.0 * MM, 30.0, t);
+        // A ball of radius 0.2 mm touching the wall from outside, and one further out.
+        let rad = 0.2 * MM;
+        let dir = glam::DVec2::new(w[0], w[1]).normalize();
+        let centre = glam::DVec2::new(w[0], w[1]) + dir * rad;
+        let out = centre + dir * 1.0 * MM;
+        for p in [centre, out] {
+            balls.push((DVec3::new(h.center[0] + p.x, h.center[1] + p.y, 0.0), rad));
+        }
+    }
+    let wall = cavity_wall(&balls, &h);
+    assert_eq!(wall.len(), N_SECTORS);
+    let e = fit_ellipse(&wall).unwrap();
+    check_ellipse(&e, [0.2, 0.1], 9.0, 8.0, 30.0);
+}
+
+#[test]
+fn ring_profile_peak_gives_plastic_width() {
+    let r: Vec<f64> = (0..23).map(|i| 8.0 + i as f64).collect();
+    let ring = RingProfile {
+        time_s: 0.0,
+        sigma_r_mpa: r.iter().map(|x| 60.0 * (1.0 - 64.0 / (x * x))).collect(),
+        sigma_theta_mpa: r.iter().map(|x| 100.0 - (x - 11.3).powi(2)).collect(),
+        r_mm: r,
+    };
+    let w = plastic_width_mm(&ring, 8.0).unwrap();
+    assert!((w - 3.3).abs() < 1e-9, "{w}");
+    // Peak on a sample and at the wall end.
+    let mut ring2 = ring.clone();
+    ring2.sigma_theta_mpa = ring.r_mm.iter().map(|x| -(x - 8.0)).collect();
+    assert_eq!(plastic_width_mm(&ring2, 8.0), Some(0.0));
+    assert_eq!(plastic_width_mm(&RingProfile::default(), 8.0), None);
+}
+
+#[test]
+fn onset_is_the_first_row_above_threshold() {
+    let row = |t: f64, step: u32, m: f64| SeriesRow {
+        time_s: t,
+        load_step: step,
+        produced_mass_g: m,
+        produced_count: 0,
+        sanding_rate_g_s: f64::NAN,
+    };
+    let s = vec![
+        row(0.0, 0, 0.0),
+        row(0.1, 0, 0.0),
+        row(0.2, 1, 0.001),
+        row(0.3, 2, 0.5),
+    ];
+    let o = sanding_onset(&s, &OnsetCriterion::default()).unwrap();
+    assert_eq!((o.time_s, o.load_step), (0.2, 1));
+    let crit = OnsetCriterion {
+        threshold_g: 0.1,
+        ..Default::default()
+    };
+    assert_eq!(sanding_onset(&s, &crit).unwrap().load_step, 2);
+    let crit = OnsetCriterion {
+        threshold_g: 1.0,
+        ..Default::default()
+    };
+    assert!(sanding_onset(&s, &crit).is_none());
+}
+
+#[test]
+fn metrics_serialise_with_documented_keys() {
+    let breaks = v_lobes();
+    let m = compute(&MetricsInput {
+        hole: hole(30.0),
+        breaks: &breaks,
+        balls: &[],
+        ring: None,
+        series: &[],
+        onset: OnsetCriterion::default(),
+    });
+    let j = serde_json::to_value(&m).unwrap();
+    for key in [
+        "failed_zone_depth_mm",
+        "failed_zone_depth_max_mm",
+        "depth_ratio_h_H",
+        "breakout_azimuth_deg",
+        "breakout_width_deg",
+        "wellbore_ellipse",
+        "plastic_width_mm",
+        "onset_time_s",
+        "onset_load_step",
+        "angular_distribution",
+    ] {
+        assert!(j.get(key).is_some(), "missing {key}");
+    }
+    assert_eq!(j["failed_zone_depth_mm"].as_array().unwrap().len(), 36);
+}
