@@ -7,6 +7,11 @@
 //! Here they are numbers. Inputs are the break points after drilling began (the caller
 //! filters by time: breaks from loading the specimen are left out) and the remaining balls.
 //!
+//! **Direction and width from depth, not only counts.** A breakout lobe is deeper failure
+//! (Fig. 14c), which need not mean more cracks per degree; so the breakout azimuth and width
+//! come from the per-sector depth excess over the shallowest sector, and the count-based
+//! versions the issue describes are reported beside them (`*_counts_*`).
+//!
 //! **Frame.** Azimuths are measured in the horizontal plane from +x, counter-clockwise seen
 //! from +z, about the hole axis `(xc, yc)`, in degrees; sector `s` of [`N_SECTORS`] covers
 //! `[10 s, 10 s + 10)`. `sigma_h_max_azimuth_deg` gives the σ_H direction in the same frame
@@ -147,11 +152,32 @@ pub fn failed_zone_depth_mm(breaks: &[BreakPoint], hole: &HoleFrame) -> Vec<f64>
         .collect()
 }
 
-/// The breakout axis from a doubled-angle circular mean of the break azimuths: each break
-/// contributes e^{2iθ}, so the two lobes of a breakout pair add up while a uniform ring
-/// cancels. Returns (axis azimuth in [0, 180) degrees, resultant length R in [0, 1]);
-/// R near 0 means no preferred axis. `None` without breaks.
-pub fn breakout_axis(breaks: &[BreakPoint], hole: &HoleFrame) -> Option<(f64, f64)> {
+/// Doubled-angle circular mean of sector weights `w` (one per 10° sector, ≥ 0): each sector
+/// contributes w e^{2iθ} at its centre θ, so the two lobes of a breakout pair add up while a
+/// uniform ring cancels. Returns (axis azimuth in [0, 180) degrees, resultant length R in
+/// [0, 1]); R near 0 means no preferred axis. `None` when every weight is 0.
+pub fn doubled_angle_axis(w: &[f64]) -> Option<(f64, f64)> {
+    assert_eq!(w.len(), N_SECTORS);
+    let (mut c, mut s, mut n) = (0.0, 0.0, 0.0);
+    for (k, &x) in w.iter().enumerate() {
+        let a = 2.0 * sector_centre_deg(k).to_radians();
+        c += x * a.cos();
+        s += x * a.sin();
+        n += x;
+    }
+    if n <= 0.0 {
+        return None;
+    }
+    let mut axis = (0.5 * s.atan2(c).to_degrees()).rem_euclid(180.0);
+    if axis >= 180.0 {
+        axis = 0.0;
+    }
+    Some((axis, c.hypot(s) / n))
+}
+
+/// The breakout axis from the break counts: [`doubled_angle_axis`] of each break's own
+/// azimuth (not binned).
+pub fn breakout_axis_counts(breaks: &[BreakPoint], hole: &HoleFrame) -> Option<(f64, f64)> {
     let (mut c, mut s, mut n) = (0.0, 0.0, 0usize);
     for b in breaks.iter().filter(|b| is_crack(b)) {
         let a = 2.0 * hole.polar(b.pos).1.to_radians();
@@ -162,24 +188,31 @@ pub fn breakout_axis(breaks: &[BreakPoint], hole: &HoleFrame) -> Option<(f64, f6
     if n == 0 {
         return None;
     }
-    let r = c.hypot(s) / n as f64;
     let mut axis = (0.5 * s.atan2(c).to_degrees()).rem_euclid(180.0);
     if axis >= 180.0 {
         axis = 0.0;
     }
-    Some((axis, r))
+    Some((axis, c.hypot(s) / n as f64))
 }
 
-/// Breakout width (degrees): the full width at half maximum of the main lobe in the axial
-/// histogram, i.e. the 36 sector counts folded onto 18 axes (opposite sectors added, so both
-/// lobes of the pair count). Starting from the axial sector that contains `axis_deg`, the run
-/// of sectors above half the peak count is extended both ways, and each edge is placed by
-/// linear interpolation between sector centres where the count crosses half the peak. A
-/// result of 180° means every axis is above half the peak: failure all round the hole.
-pub fn breakout_width_deg(counts: &[u32], axis_deg: f64) -> Option<f64> {
-    assert_eq!(counts.len(), N_SECTORS);
+/// Depth excess per sector: [`failed_zone_depth_mm`] minus its smallest sector value, so
+/// that a uniform failed ring (paper Fig. 14a) weighs nothing and only the lobes count.
+pub fn depth_excess(depth: &[f64]) -> Vec<f64> {
+    let base = depth.iter().cloned().fold(f64::INFINITY, f64::min);
+    depth.iter().map(|d| d - base).collect()
+}
+
+/// Full width at half maximum (degrees) of the main lobe of a per-sector profile
+/// (counts or depth excess, ≥ 0), axial: the 36 values are folded onto 18 axes (opposite
+/// sectors added, so both lobes of the pair count). Starting from the axial sector that
+/// contains `axis_deg` (or its higher neighbour), the run of sectors above half the peak is
+/// extended both ways, each edge placed by linear interpolation between sector centres where
+/// the profile crosses half the peak. 180° means every axis is above half the peak, i.e.
+/// failure all round the hole. `None` for an all-zero profile.
+pub fn breakout_width_deg(values: &[f64], axis_deg: f64) -> Option<f64> {
+    assert_eq!(values.len(), N_SECTORS);
     let m = N_SECTORS / 2;
-    let folded: Vec<f64> = (0..m).map(|s| (counts[s] + counts[s + m]) as f64).collect();
+    let folded: Vec<f64> = (0..m).map(|s| values[s] + values[s + m]).collect();
     let peak = folded.iter().cloned().fold(0.0, f64::max);
     if peak <= 0.0 {
         return None;
@@ -474,12 +507,22 @@ pub struct BreakoutMetrics {
     pub failed_zone_depth_mean_mm: f64,
     /// Broken-bond counts per sector.
     pub angular_distribution: AngularDistribution,
-    /// Breakout axis azimuth from +x, in [0, 180) (degrees); see [`breakout_axis`].
+    /// Breakout axis azimuth from +x, in [0, 180) (degrees): [`doubled_angle_axis`] of the
+    /// sector [`depth_excess`]. `None` when the depth excess nowhere exceeds the depth floor
+    /// (a uniform failed ring has no breakout direction) or nothing failed.
     pub breakout_azimuth_deg: Option<f64>,
-    /// Resultant length of the doubled-angle mean (0 uniform … 1 one axis).
+    /// Resultant length of that doubled-angle mean (0 no axis … 1 a single axis).
     pub breakout_axis_strength: Option<f64>,
-    /// Breakout width (degrees); see [`breakout_width_deg`].
+    /// Breakout width (degrees): [`breakout_width_deg`] of the depth excess around the
+    /// breakout azimuth; 180 for failure all round without lobes, `None` if nothing failed.
     pub breakout_width_deg: Option<f64>,
+    /// The same axis from the break counts ([`breakout_axis_counts`]): agrees with
+    /// `breakout_azimuth_deg` when the lobes hold more cracks, not only deeper ones.
+    pub breakout_azimuth_counts_deg: Option<f64>,
+    /// Its resultant length.
+    pub breakout_axis_strength_counts: Option<f64>,
+    /// [`breakout_width_deg`] of the sector counts around the count axis.
+    pub breakout_width_counts_deg: Option<f64>,
     /// See [`depth_ratio`].
     #[serde(rename = "depth_ratio_h_H")]
     pub depth_ratio_h_big_h: f64,
@@ -515,8 +558,22 @@ pub fn compute(inp: &MetricsInput<'_>) -> BreakoutMetrics {
     let hole = &inp.hole;
     let depth = failed_zone_depth_mm(inp.breaks, hole);
     let dist = angular_distribution(inp.breaks, hole);
-    let axis = breakout_axis(inp.breaks, hole);
-    let width = axis.and_then(|(a, _)| breakout_width_deg(&dist.total(), a));
+    let excess = depth_excess(&depth);
+    let any_failure = depth.iter().any(|&d| d > 0.0);
+    let lobed = excess.iter().any(|&e| e > hole.depth_floor_mm.max(0.0));
+    let axis = if lobed {
+        doubled_angle_axis(&excess)
+    } else {
+        None
+    };
+    let width = match axis {
+        Some((a, _)) => breakout_width_deg(&excess, a),
+        None if any_failure => Some(180.0),
+        None => None,
+    };
+    let counts: Vec<f64> = dist.total().iter().map(|&c| c as f64).collect();
+    let axis_n = breakout_axis_counts(inp.breaks, hole);
+    let width_n = axis_n.and_then(|(a, _)| breakout_width_deg(&counts, a));
     let onset = sanding_onset(inp.series, &inp.onset);
     BreakoutMetrics {
         n_breaks: inp.breaks.iter().filter(|b| is_crack(b)).count(),
@@ -528,6 +585,9 @@ pub fn compute(inp: &MetricsInput<'_>) -> BreakoutMetrics {
         breakout_azimuth_deg: axis.map(|a| a.0),
         breakout_axis_strength: axis.map(|a| a.1),
         breakout_width_deg: width,
+        breakout_azimuth_counts_deg: axis_n.map(|a| a.0),
+        breakout_axis_strength_counts: axis_n.map(|a| a.1),
+        breakout_width_counts_deg: width_n,
         wellbore_ellipse: fit_ellipse(&cavity_wall(inp.balls, hole)),
         plastic_width_mm: inp
             .ring

@@ -748,5 +748,92 @@ impl Figure for RingFigure<'_> {
     }
 }
 
+// ---------------------------------------------------------------- all at once
+
+/// Everything a run's figures are drawn from (what `sanding plot DIR` reads back).
+#[derive(Debug, Clone)]
+pub struct RunFigures<'a> {
+    /// Rows of `series.csv`.
+    pub series: &'a [SeriesRow],
+    /// Break points to map (the caller picks the time window, e.g. after drilling).
+    pub breaks: &'a [BreakPoint],
+    /// Hole axis, radius and σ_H azimuth.
+    pub hole: HoleFrame,
+    /// Slab of the crack map (m).
+    pub z_range: (f64, f64),
+    /// Half-width of the crack map (mm).
+    pub crack_half_extent_mm: f64,
+    /// Grid snapshot for the maps, and the layer to draw.
+    pub grid: Option<(&'a GridFrame, usize)>,
+    /// Latest ring profile, with optional analytical curves.
+    pub ring: Option<(&'a RingProfile, Option<(Curve, Curve)>)>,
+    /// Prefix of every title (e.g. the scenario name).
+    pub title: String,
+}
+
+/// Draws `sand`, `cracks`, `grid_pressure`, `grid_permeability` and `rings` (PNG + SVG) into
+/// `dir`, skipping those without data, and returns the paths written.
+pub fn draw_all(dir: &Path, f: &RunFigures<'_>) -> Result<Vec<PathBuf>, OutputError> {
+    let mut out = Vec::new();
+    let t = |s: &str| {
+        if f.title.is_empty() {
+            s.to_string()
+        } else {
+            format!("{}: {s}", f.title)
+        }
+    };
+    out.extend(
+        SandFigure {
+            series: f.series,
+            load_steps: load_step_boundaries(f.series),
+            title: t("produced sand"),
+        }
+        .save(&dir.join("sand"))?,
+    );
+    let (z0, z1) = f.z_range;
+    out.extend(
+        BreakSectionFigure {
+            breaks: f.breaks,
+            hole: f.hole,
+            z_range: f.z_range,
+            half_extent_mm: f.crack_half_extent_mm,
+            title: t(&format!(
+                "broken bonds, z = {:.1}–{:.1} mm",
+                z0 / MM,
+                z1 / MM
+            )),
+        }
+        .save(&dir.join("cracks"))?,
+    );
+    if let Some((grid, layer)) = f.grid {
+        for (q, name) in [
+            (GridQuantity::Pressure, "grid_pressure"),
+            (GridQuantity::Permeability, "grid_permeability"),
+        ] {
+            out.extend(
+                GridMapFigure {
+                    grid,
+                    layer,
+                    quantity: q,
+                    title: t(&format!("{}, layer k = {layer}", q.label())),
+                }
+                .save(&dir.join(name))?,
+            );
+        }
+    }
+    if let Some((ring, analytical)) = &f.ring {
+        out.extend(
+            RingFigure {
+                ring,
+                analytical: analytical.clone(),
+                hole_radius_mm: f.hole.hole_radius / MM,
+                title: t(&format!("σr and σθ at t = {:.4} s", ring.time_s)),
+            }
+            .save(&dir.join("rings"))?,
+        );
+    }
+    Ok(out)
+}
+
 #[cfg(test)]
 mod tests;

@@ -59,8 +59,11 @@ fn uniform_ring_has_equal_depths_and_unit_ratio() {
     });
     assert!((m.depth_ratio_h_big_h - 1.0).abs() < 1e-9);
     assert!((m.failed_zone_depth_max_mm - 2.43).abs() < 1e-9);
-    assert!(m.breakout_axis_strength.unwrap() < 1e-9);
+    // No lobes: no breakout direction, failure all round.
+    assert_eq!(m.breakout_azimuth_deg, None);
     assert_eq!(m.breakout_width_deg, Some(180.0));
+    assert!(m.breakout_axis_strength_counts.unwrap() < 1e-9);
+    assert_eq!(m.breakout_width_counts_deg, Some(180.0));
     let tot = m.angular_distribution.total();
     assert!(tot.iter().all(|&c| c == 200));
     assert_eq!(m.n_breaks, 7200);
@@ -107,16 +110,24 @@ fn v_shaped_lobes_give_ratio_azimuth_and_width() {
         series: &[],
         onset: OnsetCriterion::default(),
     });
-    let az = m.breakout_azimuth_deg.unwrap();
-    assert!((az - 120.0).abs() < 0.5, "azimuth {az}");
+    for az in [m.breakout_azimuth_deg, m.breakout_azimuth_counts_deg] {
+        let az = az.unwrap();
+        assert!((az - 120.0).abs() < 0.5, "azimuth {az}");
+    }
     assert!(m.breakout_axis_strength.unwrap() > 0.5);
-    // Six lobe sectors of 200 breaks at each end plus the ring (folded 410) over a folded
-    // baseline of 10: 5 sectors between the outer centres plus 2 × 205/400 at the edges.
-    let w = m.breakout_width_deg.unwrap();
+    assert!(m.breakout_axis_strength_counts.unwrap() > 0.5);
+    // Counts: six lobe sectors of 200 breaks at each end plus the ring (folded 410) over a
+    // folded baseline of 10: 5 sectors between the outer centres plus 2 × 205/400 at edges.
+    let w = m.breakout_width_counts_deg.unwrap();
     assert!(
         (w - (50.0 + 10.0 * 410.0 / 400.0)).abs() < 1e-9,
         "width {w}"
     );
+    // Depth: the sector depths fall linearly (∝ 30° − |δ| at the centres δ = 5, 15, 25°),
+    // so the binned peak is the δ = 5° value and half of it is crossed at δ = 17.5°: 35°
+    // (the continuous V's FWHM is 30°; the resolution is about one sector).
+    let w = m.breakout_width_deg.unwrap();
+    assert!((w - 35.0).abs() < 1e-6, "width {w}");
     // Depth along σ_H is the shallow ring (0.3 mm), along σh several mm: a V, not a ring.
     let r = m.depth_ratio_h_big_h;
     assert!(r > 5.0, "ratio {r}");
@@ -128,18 +139,18 @@ fn v_shaped_lobes_give_ratio_azimuth_and_width() {
 
 #[test]
 fn width_is_the_lobe_width_for_a_rectangular_lobe() {
-    let mut counts = vec![0u32; N_SECTORS];
+    let mut counts = vec![0.0; N_SECTORS];
     for c in &mut counts[10..14] {
-        *c = 50;
+        *c = 50.0;
     }
     assert_eq!(breakout_width_deg(&counts, 120.0), Some(40.0));
     // The lobe straddles 0°/180°: folding and wrapping handle it.
-    let mut counts = vec![0u32; N_SECTORS];
+    let mut counts = vec![0.0; N_SECTORS];
     for s in [16, 17, 18, 19, 34, 35, 0, 1] {
-        counts[s] = 7;
+        counts[s] = 7.0;
     }
     assert_eq!(breakout_width_deg(&counts, 179.0), Some(40.0));
-    assert_eq!(breakout_width_deg(&[0; N_SECTORS], 0.0), None);
+    assert_eq!(breakout_width_deg(&[0.0; N_SECTORS], 0.0), None);
 }
 
 fn ellipse_point(c: [f64; 2], a: f64, b: f64, phi_deg: f64, t: f64) -> [f64; 2] {

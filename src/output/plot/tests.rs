@@ -218,3 +218,62 @@ fn colour_map_ends() {
     assert_eq!(colour_map(1.0), RGBColor(253, 231, 37));
     assert_eq!(colour_map(f64::NAN), RGBColor(68, 1, 84));
 }
+
+#[test]
+fn draw_all_writes_every_figure() {
+    let (dir, cleanup) = out_dir("drawall");
+    let hole = HoleFrame::new([0.0, 0.0], 8.0 * MM, 0.0);
+    let series = synthetic_series();
+    let breaks = synthetic_breaks(&hole);
+    let g = synthetic_grid();
+    let ring = RingProfile {
+        time_s: 0.3,
+        r_mm: vec![8.5, 9.5, 10.5, 12.0],
+        sigma_r_mpa: vec![1.0, 5.0, 12.0, 20.0],
+        sigma_theta_mpa: vec![30.0, 80.0, 95.0, 85.0],
+    };
+    let paths = draw_all(
+        &dir.join("run"),
+        &RunFigures {
+            series: &series,
+            breaks: &breaks,
+            hole,
+            z_range: (0.0, 0.015),
+            crack_half_extent_mm: 20.0,
+            grid: Some((&g, 1)),
+            ring: Some((&ring, None)),
+            title: "demo".into(),
+        },
+    )
+    .unwrap();
+    assert_eq!(paths.len(), 10);
+    assert!(paths.iter().all(|p| p.exists()));
+    if cleanup {
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
+
+#[test]
+fn synthetic_demo_breakout_metrics() {
+    // The README's demo figure: σ_H along x, so the V-shaped lobes lie along y (90°).
+    let hole = HoleFrame::new([0.0, 0.0], 8.0 * MM, 0.0);
+    let breaks = synthetic_breaks(&hole);
+    let m = crate::output::breakout::compute(&crate::output::breakout::MetricsInput {
+        hole,
+        breaks: &breaks,
+        balls: &[],
+        ring: None,
+        series: &synthetic_series(),
+        onset: Default::default(),
+    });
+    eprintln!("{}", serde_json::to_string(&m).unwrap());
+    let az = m.breakout_azimuth_deg.unwrap();
+    assert!((az - 90.0).abs() < 3.0, "{az}");
+    // Cracks are spread evenly in azimuth here (only their depth varies), so the count
+    // axis is weak: the reason the depth-based axis is the primary one.
+    assert!(m.breakout_axis_strength_counts.unwrap() < 0.1);
+    let w = m.breakout_width_deg.unwrap();
+    assert!(w > 25.0 && w < 50.0, "{w}");
+    assert!(m.depth_ratio_h_big_h > 3.0);
+    assert_eq!(m.onset_load_step, Some(1));
+}
