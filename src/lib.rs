@@ -11,6 +11,7 @@
 
 pub mod analytical;
 pub mod bench;
+pub mod coupling;
 pub mod dem;
 pub mod flow;
 pub mod fsutil;

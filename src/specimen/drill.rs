@@ -66,6 +66,7 @@ pub fn drill(spec: &mut Specimen, p: &DrillParams) -> Result<DrillReport, DemErr
         });
     }
     let t0 = Instant::now();
+    spec.drill_time.get_or_insert(spec.sim.time);
     let axis = spec.axis;
     let inside = |sim: &crate::dem::Simulation| -> Vec<bool> {
         sim.particles

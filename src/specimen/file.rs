@@ -20,6 +20,7 @@ struct Meta {
     hole_radius: Option<f64>,
     initial_mass: f64,
     drilled_mass: f64,
+    drill_time: Option<f64>,
     log: Vec<StageRecord>,
 }
 
@@ -32,6 +33,7 @@ impl Specimen {
             hole_radius: self.hole_radius,
             initial_mass: self.initial_mass,
             drilled_mass: self.drilled_mass,
+            drill_time: self.drill_time,
             log: self.log.clone(),
         };
         let m = postcard::to_allocvec(&meta).expect("serialising metadata cannot fail");
@@ -75,6 +77,7 @@ impl Specimen {
             hole_radius: meta.hole_radius,
             initial_mass: meta.initial_mass,
             drilled_mass: meta.drilled_mass,
+            drill_time: meta.drill_time,
             log: meta.log,
         })
     }

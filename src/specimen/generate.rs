@@ -445,6 +445,7 @@ fn generate_with(p: &GenerationParams, mu: f64, pilot: bool) -> Result<Specimen,
         hole_radius: None,
         initial_mass: 0.0,
         drilled_mass: 0.0,
+        drill_time: None,
         log: Vec::new(),
     };
     let mut steps = 0;

@@ -80,6 +80,8 @@ pub struct Specimen {
     pub initial_mass: f64,
     /// Mass removed by drilling (kg).
     pub drilled_mass: f64,
+    /// Simulated time at which drilling began (s): breaks after it are the breakout's.
+    pub drill_time: Option<f64>,
     /// The preparation stages so far.
     pub log: Vec<StageRecord>,
 }

@@ -1,0 +1,700 @@
+//! The two-way DEM–flow coupling (paper §2.2–§2.3; spec §6.5–§6.8): N DEM steps per flow
+//! iteration, then the implicit Darcy solve, the seepage forces re-evaluated at the balls'
+//! current positions every DEM step, the per-block permeability and porosity update, sand
+//! production, the steady state of a load step and load-step schedules.
+//!
+//! No density scaling is used here: the flow stage runs in physical time (spec §3).
+
+mod production;
+
+pub use production::{ProducedGrain, ProductionRule};
+
+use glam::DVec2;
+use serde::{Deserialize, Serialize};
+
+use crate::dem::DemError;
+use crate::flow::{
+    BlockFlowState, BlockRates, DarcySolver, FlowError, FlowParams, Grid, PermeabilityParams,
+    PorosityRateSource, PressureField, SeepageScale,
+};
+use crate::measure::{
+    sphere_radius_for_block, MeasureOptions, MeasureSet, MeasureSphere, ParticleView,
+    SphereSizing,
+};
+use crate::specimen::{Shape, Specimen};
+
+/// Errors of a coupled run.
+#[derive(Debug, thiserror::Error)]
+pub enum CouplingError {
+    #[error(transparent)]
+    Dem(#[from] DemError),
+    #[error("flow: {0}")]
+    Flow(#[from] FlowError),
+    #[error("invalid {field}: {message}")]
+    Invalid { field: String, message: String },
+}
+
+fn invalid(field: &str, message: String) -> CouplingError {
+    CouplingError::Invalid {
+        field: field.into(),
+        message,
+    }
+}
+
+/// When a load step has reached its steady state (paper §4.1, §4.4; spec §6.8 step 5).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SteadyParams {
+    /// Consecutive iterations that must satisfy the tolerances.
+    pub iterations: u32,
+    /// Relative change allowed per block in count, permeability and porosity (paper: 5 %).
+    pub tolerance: f64,
+    /// Produced mass may grow by at most this fraction of its total (or by no grain).
+    pub mass_tolerance: f64,
+}
+
+impl Default for SteadyParams {
+    fn default() -> Self {
+        Self {
+            iterations: 3,
+            tolerance: 0.05,
+            mass_tolerance: 1e-3,
+        }
+    }
+}
+
+/// Everything the coupling needs besides the specimen (SI units).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CouplingParams {
+    /// Grid, fluid and initial block properties; the grid's axis and height are taken from
+    /// the specimen.
+    pub flow: FlowParams,
+    /// DEM steps per flow iteration (paper: 10,000).
+    pub dem_steps_per_iteration: u64,
+    /// Seepage forces are re-evaluated every this many DEM steps (default 1).
+    pub seepage_interval: u64,
+    /// The spheres' strain rate is sampled every this many steps for Eq. 14 (spec §6.6).
+    pub strain_interval: u64,
+    /// Sand production is checked every this many steps (spec §6.7: 100).
+    pub production_interval: u64,
+    pub production_rule: ProductionRule,
+    pub seepage_scale: SeepageScale,
+    pub permeability: PermeabilityParams,
+    pub sphere_sizing: SphereSizing,
+    pub steady: SteadyParams,
+}
+
+impl Default for CouplingParams {
+    fn default() -> Self {
+        Self {
+            flow: FlowParams::default(),
+            dem_steps_per_iteration: 10_000,
+            seepage_interval: 1,
+            strain_interval: 10,
+            production_interval: 100,
+            production_rule: ProductionRule::Default,
+            seepage_scale: SeepageScale::Paper,
+            permeability: PermeabilityParams::default(),
+            sphere_sizing: SphereSizing::Circumscribing,
+            steady: SteadyParams::default(),
+        }
+    }
+}
+
+/// One load step of a schedule: boundary stresses and outer pore pressure, held until the
+/// steady state or until `max_time` (s) of simulated time in this step.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LoadStep {
+    /// Box: σ on the x walls (σH) and the y walls (σh); cylinder: radial stress in `[0]`.
+    /// Effective stresses (Pa, compression positive).
+    pub sigma: [f64; 2],
+    /// Outer boundary pressure P0 (Pa).
+    pub p0: f64,
+    /// Longest simulated time of this step (s).
+    pub max_time: f64,
+    /// Fewest iterations before the steady state may end it.
+    pub min_iterations: u32,
+}
+
+/// One row of the per-iteration record (issue 6, issue 8's `series.csv`).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct IterationRecord {
+    pub time_s: f64,
+    pub step: u64,
+    pub iteration: u64,
+    pub load_step: usize,
+    pub produced_mass_g: f64,
+    pub produced_count: u64,
+    pub sanding_rate_g_s: f64,
+    pub flow_rate_cm3_s: f64,
+    pub bonds_broken_tension: u64,
+    pub bonds_broken_shear: u64,
+    /// Measured wall stresses (MPa): box x, y, z walls; cylinder radial, axial, 0.
+    pub sigma_mpa: [f64; 3],
+    pub p0_mpa: f64,
+    pub mean_porosity: f64,
+    pub mean_permeability_darcy: f64,
+    pub dt_s: f64,
+    pub damping: f64,
+}
+
+/// Counts from before the flow was switched on (wall loading alone can free grains).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct PreflowCounts {
+    pub produced_mass: f64,
+    pub produced_count: u64,
+    pub bonds_tension: u64,
+    pub bonds_shear: u64,
+}
+
+/// The state of a coupled run besides the specimen: serialisable for checkpoints.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct CouplingState {
+    pub params: CouplingParams,
+    pub nodal_pressure: Vec<f64>,
+    pub block_permeability: Vec<f64>,
+    pub block_porosity: Vec<f64>,
+    pub blocks: Vec<BlockState>,
+    /// ε_v accumulated per block since the flow started (Eq. 14).
+    pub eps_v: Vec<f64>,
+    /// Block porosities of the previous iteration (for the `full` source term).
+    pub prev_porosity: Vec<f64>,
+    /// Counts, permeabilities and porosities at the end of the last iteration (steady state).
+    pub last: Vec<[f64; 3]>,
+    pub steady_count: u32,
+    /// Sphere counts at the start of the previous iteration (N_start of spec §6.6).
+    pub n_ref: Vec<u32>,
+    pub iteration: u64,
+    pub load_step: usize,
+    pub load_step_start: f64,
+    pub load_step_iterations: u32,
+    pub schedule: Vec<LoadStep>,
+    pub flow_on: bool,
+    pub flow_start_time: f64,
+    pub produced: Vec<ProducedGrain>,
+    pub produced_mass: f64,
+    pub preflow: PreflowCounts,
+    /// Initial position of every ball, by id, for the produced grains' origin.
+    pub origin: Vec<[f64; 3]>,
+    pub records: Vec<IterationRecord>,
+    pub last_flow_rate: f64,
+    pub finished: bool,
+}
+
+/// A coupled DEM–flow model.
+pub struct Coupled {
+    pub spec: Specimen,
+    pub grid: Grid,
+    pub field: PressureField,
+    pub state: CouplingState,
+    solver: DarcySolver,
+    spheres: MeasureSet,
+}
+
+impl Coupled {
+    /// Sets up the grid around the specimen's hole and the block spheres. The grid axis is
+    /// the specimen's axis; its height and base are the specimen's.
+    pub fn new(
+        spec: Specimen,
+        mut params: CouplingParams,
+        schedule: Vec<LoadStep>,
+    ) -> Result<Self, CouplingError> {
+        let hole = spec
+            .hole_radius
+            .ok_or_else(|| invalid("specimen", "drill the borehole before the flow starts".into()))?;
+        if schedule.is_empty() {
+            return Err(invalid("schedule", "needs at least one load step".into()));
+        }
+        for (k, s) in schedule.iter().enumerate() {
+            if !(s.max_time > 0.0 && s.max_time.is_finite()) {
+                return Err(invalid(
+                    &format!("schedule[{k}].max_time"),
+                    format!("must be a positive time in s, got {}", s.max_time),
+                ));
+            }
+            if !(s.p0 >= 0.0) || s.sigma.iter().any(|v| !(*v >= 0.0)) {
+                return Err(invalid(
+                    &format!("schedule[{k}]"),
+                    "stresses and P0 must be >= 0".into(),
+                ));
+            }
+        }
+        for (f, v) in [
+            ("flow.dem_steps_per_iteration", params.dem_steps_per_iteration),
+            ("flow.seepage_interval", params.seepage_interval),
+            ("flow.strain_interval", params.strain_interval),
+            ("flow.production_interval", params.production_interval),
+        ] {
+            if v == 0 {
+                return Err(invalid(f, "must be >= 1".into()));
+            }
+        }
+        params.flow.r_inner = hole;
+        params.flow.center = spec.axis.to_array();
+        let (z0, z1) = platen_heights(&spec);
+        params.flow.z0 = z0;
+        params.flow.height = z1 - z0;
+        let reach = match spec.shape {
+            Shape::Box { size } => 0.5 * size[0].min(size[1]) * 1.5,
+            Shape::Cylinder { radius, .. } => radius * 1.05,
+        };
+        if params.flow.r_outer > reach {
+            return Err(invalid(
+                "flow.outer_radius",
+                format!(
+                    "{} m does not fit the sample (at most {reach:.4} m here)",
+                    params.flow.r_outer
+                ),
+            ));
+        }
+        params.flow.p_outer = schedule[0].p0;
+        let grid = Grid::new(&params.flow)?;
+        let solver = DarcySolver::new(&grid)?;
+        let field = PressureField::uniform(&grid, 0.0, params.flow.p_inner, 0.0);
+        let spheres = block_spheres(&grid, params.sphere_sizing);
+        let nb = grid.n_blocks();
+        let mut origin = vec![[f64::NAN; 3]; spec.sim.particles.id.iter().max().map_or(0, |&m| m as usize + 1)];
+        for (i, &id) in spec.sim.particles.id.iter().enumerate() {
+            origin[id as usize] = spec.sim.particles.pos[i].to_array();
+        }
+        let state = CouplingState {
+            nodal_pressure: field.nodal.clone(),
+            block_permeability: grid.permeability.clone(),
+            block_porosity: grid.porosity.clone(),
+            blocks: Vec::new(),
+            eps_v: vec![0.0; nb],
+            prev_porosity: grid.porosity.clone(),
+            last: Vec::new(),
+            steady_count: 0,
+            n_ref: Vec::new(),
+            iteration: 0,
+            load_step: 0,
+            load_step_start: spec.sim.time,
+            load_step_iterations: 0,
+            schedule,
+            flow_on: false,
+            flow_start_time: spec.sim.time,
+            produced: Vec::new(),
+            produced_mass: 0.0,
+            preflow: PreflowCounts::default(),
+            origin,
+            records: Vec::new(),
+            last_flow_rate: 0.0,
+            finished: false,
+            params,
+        };
+        let mut c = Coupled {
+            spec,
+            grid,
+            field,
+            state,
+            solver,
+            spheres,
+        };
+        c.apply_load_step();
+        Ok(c)
+    }
+
+    /// Rebuilds a coupled model from a specimen and a saved coupling state (resume).
+    pub fn restore(spec: Specimen, state: CouplingState) -> Result<Self, CouplingError> {
+        let mut grid = Grid::new(&state.params.flow)?;
+        grid.permeability.clone_from(&state.block_permeability);
+        grid.porosity.clone_from(&state.block_porosity);
+        let solver = DarcySolver::new(&grid)?;
+        let mut field = PressureField::uniform(&grid, 0.0, state.params.flow.p_inner, 0.0);
+        field.nodal.clone_from(&state.nodal_pressure);
+        let step = state.schedule[state.load_step.min(state.schedule.len() - 1)];
+        field.p_outer = step.p0;
+        let spheres = block_spheres(&grid, state.params.sphere_sizing);
+        Ok(Coupled {
+            spec,
+            grid,
+            field,
+            state,
+            solver,
+            spheres,
+        })
+    }
+
+    /// The checkpointable state, with the grid's current arrays.
+    pub fn snapshot(&mut self) -> &CouplingState {
+        self.state.nodal_pressure.clone_from(&self.field.nodal);
+        self.state.block_permeability.clone_from(&self.grid.permeability);
+        self.state.block_porosity.clone_from(&self.grid.porosity);
+        &self.state
+    }
+
+    /// The measurement spheres of the blocks (spec §5, one per block centre).
+    pub fn block_spheres(&self) -> &[MeasureSphere] {
+        self.spheres.spheres()
+    }
+
+    fn view(&self) -> ParticleView<'_> {
+        let p = &self.spec.sim.particles;
+        ParticleView {
+            pos: &p.pos,
+            vel: &p.vel,
+            radius: &p.radius,
+        }
+    }
+
+    fn counts(&self) -> Vec<u32> {
+        self.spheres
+            .count_and_strain_rate(&self.view())
+            .iter()
+            .map(|c| c.count)
+            .collect()
+    }
+
+    /// Sets the servo targets and P0 of the current load step.
+    fn apply_load_step(&mut self) {
+        let s = self.state.schedule[self.state.load_step];
+        let walls = &mut self.spec.sim.walls;
+        match self.spec.shape {
+            Shape::Box { .. } => {
+                for (k, w) in walls.iter_mut().enumerate().take(4) {
+                    if let Some(servo) = &mut w.servo {
+                        servo.target = s.sigma[k / 2];
+                    }
+                }
+            }
+            Shape::Cylinder { .. } => {
+                if let Some(servo) = &mut walls[0].servo {
+                    servo.target = s.sigma[0];
+                }
+            }
+        }
+        self.field.p_outer = s.p0;
+        self.state.params.flow.p_outer = s.p0;
+    }
+
+    /// Whether the whole schedule has been run.
+    pub fn finished(&self) -> bool {
+        self.state.finished
+    }
+
+    /// Runs `steps` DEM steps without flow, checking sand production: the pre-flow stage,
+    /// whose produced mass and broken bonds are kept apart.
+    pub fn run_dry(&mut self, steps: u64) -> Result<(), CouplingError> {
+        let every = self.state.params.production_interval;
+        let mut done = 0;
+        while done < steps {
+            let n = every.min(steps - done);
+            self.spec.sim.run(n)?;
+            done += n;
+            let (m, c) = self.produce()?;
+            self.state.preflow.produced_mass += m;
+            self.state.preflow.produced_count += c;
+        }
+        self.state.produced_mass = 0.0;
+        Ok(())
+    }
+
+    /// Removes the produced balls (spec §6.7); returns their mass and count.
+    fn produce(&mut self) -> Result<(f64, u64), CouplingError> {
+        let hole = self.grid.params().r_inner;
+        let sim = &mut self.spec.sim;
+        let bonded = sim.bond_counts();
+        let p = &sim.particles;
+        let axis = self.spec.axis;
+        let rule = self.state.params.production_rule;
+        let mut remove = vec![false; p.len()];
+        let mut any = false;
+        for i in 0..p.len() {
+            let rho = (DVec2::new(p.pos[i].x, p.pos[i].y) - axis).length();
+            if rule.produced(rho, p.radius[i], hole, bonded[i] > 0) {
+                remove[i] = true;
+                any = true;
+            }
+        }
+        if !any {
+            return Ok((0.0, 0));
+        }
+        let (mut mass, mut count) = (0.0, 0);
+        for i in (0..p.len()).filter(|&i| remove[i]) {
+            let id = p.id[i];
+            let origin = self
+                .state
+                .origin
+                .get(id as usize)
+                .copied()
+                .unwrap_or([f64::NAN; 3]);
+            self.state.produced.push(ProducedGrain {
+                time: sim.time,
+                id,
+                radius: p.radius[i],
+                mass: p.true_mass[i],
+                origin,
+                preflow: !self.state.flow_on,
+            });
+            mass += p.true_mass[i];
+            count += 1;
+        }
+        sim.delete_balls(&remove)?;
+        Ok((mass, count))
+    }
+
+    /// One coupling iteration (spec §6.8): update k and φ from the blocks' spheres (after
+    /// the first), solve the pressure, run N DEM steps with seepage forces at the current
+    /// positions and sand production, record, and advance the schedule when the load step
+    /// is steady or out of time.
+    ///
+    /// The update compares each sphere's count now with its count at the start of the
+    /// previous iteration, so grains removed between iterations count as sand loss too.
+    pub fn iterate(&mut self) -> Result<&IterationRecord, CouplingError> {
+        if self.state.finished {
+            return Err(invalid("schedule", "the schedule is finished".into()));
+        }
+        let prm = self.state.params.clone();
+        let nb = self.grid.n_blocks();
+        if !self.state.flow_on {
+            self.start_flow()?;
+        } else {
+            self.update_blocks()?;
+        }
+        // Time step recomputed each iteration and held constant within it (spec §3).
+        self.spec.sim.update_timestep();
+        let dt = self.spec.sim.dt;
+        let n = prm.dem_steps_per_iteration;
+        let dt_f = n as f64 * dt;
+
+        // Pressure solve with the lagged porosity-rate source (spec §6.3).
+        let phi_rate: Vec<f64> = (0..nb)
+            .map(|b| (self.grid.porosity[b] - self.state.prev_porosity[b]) / dt_f)
+            .collect();
+        let strain_rate: Vec<f64> = self.state.blocks.iter().map(|b| b.eps_v_rate).collect();
+        let rates = match prm.flow.porosity_rate_source {
+            PorosityRateSource::Full => BlockRates {
+                porosity_rate: &phi_rate,
+                strain_rate: &[],
+            },
+            PorosityRateSource::DeformationOnly => BlockRates {
+                porosity_rate: &[],
+                strain_rate: &strain_rate,
+            },
+            PorosityRateSource::Off => BlockRates::NONE,
+        };
+        let (p_in, p_out) = (prm.flow.p_inner, self.field.p_outer);
+        let q = self
+            .solver
+            .step(&self.grid, dt_f, rates, p_in, p_out, &mut self.field)?;
+        self.state.last_flow_rate = q.inner;
+        self.state.prev_porosity.clone_from(&self.grid.porosity);
+
+        // N DEM steps with seepage forces at the current positions.
+        let mut eps = vec![0.0; nb];
+        let mass0 = self.state.produced_mass;
+        for k in 1..=n {
+            if (k - 1) % prm.seepage_interval == 0 {
+                self.apply_seepage()?;
+            }
+            self.spec.sim.step()?;
+            if k % prm.strain_interval == 0 {
+                let cs = self.spheres.count_and_strain_rate(&self.view());
+                for (b, c) in cs.iter().enumerate() {
+                    if let Some(r) = c.volumetric_strain_rate() {
+                        eps[b] += r * prm.strain_interval as f64 * dt;
+                    }
+                }
+            }
+            if k % prm.production_interval == 0 || k == n {
+                let (m, _) = self.produce()?;
+                self.state.produced_mass += m;
+            }
+        }
+        for b in 0..nb {
+            self.state.eps_v[b] += eps[b];
+            self.state.blocks[b].eps_v_rate = eps[b] / dt_f;
+        }
+
+        // Record.
+        let sim = &self.spec.sim;
+        let produced_count = self.state.produced.iter().filter(|g| !g.preflow).count() as u64;
+        let dmass = self.state.produced_mass - mass0;
+        let rec = IterationRecord {
+            time_s: sim.time,
+            step: sim.step,
+            iteration: self.state.iteration,
+            load_step: self.state.load_step,
+            produced_mass_g: self.state.produced_mass * 1e3,
+            produced_count,
+            sanding_rate_g_s: dmass * 1e3 / dt_f,
+            flow_rate_cm3_s: q.inner / crate::units::CM3_PER_S,
+            bonds_broken_tension: sim.broken[0] - self.state.preflow.bonds_tension,
+            bonds_broken_shear: sim.broken[1] - self.state.preflow.bonds_shear,
+            sigma_mpa: wall_stresses(&self.spec),
+            p0_mpa: self.field.p_outer / crate::units::MPA,
+            mean_porosity: self.grid.porosity.iter().sum::<f64>() / nb as f64,
+            mean_permeability_darcy: self.grid.permeability.iter().sum::<f64>()
+                / nb as f64
+                / crate::units::DARCY,
+            dt_s: dt,
+            damping: sim.params.local_damping,
+        };
+        self.state.records.push(rec);
+        self.state.iteration += 1;
+        self.state.load_step_iterations += 1;
+
+        // Steady state of the load step (spec §6.8 step 5), then the schedule.
+        let mass_steady =
+            dmass == 0.0 || dmass <= prm.steady.mass_tolerance * self.state.produced_mass;
+        if !mass_steady {
+            self.state.steady_count = 0;
+        }
+        let step = self.state.schedule[self.state.load_step];
+        let elapsed = self.spec.sim.time - self.state.load_step_start;
+        let steady = self.state.steady_count >= prm.steady.iterations
+            && self.state.load_step_iterations >= step.min_iterations;
+        if steady || elapsed >= step.max_time - 0.5 * dt_f {
+            if self.state.load_step + 1 < self.state.schedule.len() {
+                self.state.load_step += 1;
+                self.state.load_step_start = self.spec.sim.time;
+                self.state.load_step_iterations = 0;
+                self.state.steady_count = 0;
+                self.apply_load_step();
+            } else {
+                self.state.finished = true;
+            }
+        }
+        Ok(self.state.records.last().unwrap())
+    }
+
+    /// The permeability and porosity update of every block (spec §6.6) and the block part
+    /// of the steady-state test.
+    fn update_blocks(&mut self) -> Result<(), CouplingError> {
+        let prm = &self.state.params;
+        let now = self.counts();
+        let full = self.spheres.evaluate(&self.view(), &[], &[]);
+        let mut changes = Vec::with_capacity(now.len());
+        for b in 0..now.len() {
+            let phi1 = full[b].porosity.clamp(0.0, 1.0);
+            let (kb, pb) = self.state.blocks[b].state.update(
+                self.state.n_ref[b] as usize,
+                now[b] as usize,
+                phi1,
+                self.state.eps_v[b],
+                &prm.permeability,
+            )?;
+            self.grid.permeability[b] = kb;
+            self.grid.porosity[b] = pb;
+            changes.push([now[b] as f64, kb, pb]);
+        }
+        let tol = prm.steady.tolerance;
+        let steady = !self.state.last.is_empty()
+            && self.state.last.iter().zip(&changes).all(|(a, b)| {
+                (0..3).all(|q| (a[q] - b[q]).abs() <= tol * a[q].abs().max(b[q].abs()))
+            });
+        if steady {
+            self.state.steady_count += 1;
+        } else {
+            self.state.steady_count = 0;
+        }
+        self.state.last = changes;
+        self.state.n_ref = now;
+        Ok(())
+    }
+
+    /// Switches the flow on: reference block states (k0, φ0, ε_v = 0) are taken now
+    /// (spec §6.6), and the pre-flow bond counts are kept apart.
+    fn start_flow(&mut self) -> Result<(), CouplingError> {
+        let full = self.spheres.evaluate(&self.view(), &[], &[]);
+        let k0 = self.state.params.flow.permeability;
+        let mut blocks = Vec::with_capacity(full.len());
+        for (b, m) in full.iter().enumerate() {
+            let phi0 = if m.porosity > 0.0 && m.porosity < 1.0 {
+                m.porosity
+            } else {
+                self.state.params.flow.porosity
+            };
+            self.grid.porosity[b] = phi0;
+            self.grid.permeability[b] = k0;
+            blocks.push(BlockState {
+                state: BlockFlowState::new(k0, phi0)?,
+                eps_v_rate: 0.0,
+            });
+        }
+        self.state.prev_porosity.clone_from(&self.grid.porosity);
+        self.state.blocks = blocks;
+        self.state.n_ref = self.counts();
+        self.state.flow_on = true;
+        self.state.flow_start_time = self.spec.sim.time;
+        self.state.load_step_start = self.spec.sim.time;
+        self.state.preflow.bonds_tension = self.spec.sim.broken[0];
+        self.state.preflow.bonds_shear = self.spec.sim.broken[1];
+        Ok(())
+    }
+
+    /// Seepage forces (Eq. 8–12, sign corrected) into the balls' body forces.
+    fn apply_seepage(&mut self) -> Result<(), CouplingError> {
+        let p = &mut self.spec.sim.particles;
+        crate::flow::seepage_forces(
+            &self.grid,
+            &self.field,
+            &p.pos,
+            &p.radius,
+            self.state.params.seepage_scale,
+            &mut p.body_force,
+        )?;
+        Ok(())
+    }
+
+    /// Initial mass = remaining + drilled + produced (pre-flow and flow), in kg.
+    pub fn mass_balance(&self) -> (f64, f64, f64, f64, f64) {
+        (
+            self.spec.initial_mass,
+            self.spec.remaining_mass(),
+            self.spec.drilled_mass,
+            self.state.preflow.produced_mass,
+            self.state.produced_mass,
+        )
+    }
+}
+
+/// Per-block coupling state: the permeability state machine and the last strain rate.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BlockState {
+    pub state: BlockFlowState,
+    /// Mean volumetric strain rate of the block's sphere over the last iteration (1/s).
+    pub eps_v_rate: f64,
+}
+
+fn platen_heights(spec: &Specimen) -> (f64, f64) {
+    let w = &spec.sim.walls;
+    let z = |k: usize| match w[k].shape {
+        crate::dem::WallShape::Plane { point, .. } => point.z,
+        _ => 0.0,
+    };
+    match spec.shape {
+        Shape::Box { .. } => (z(4), z(5)),
+        Shape::Cylinder { .. } => (z(1), z(2)),
+    }
+}
+
+/// Measured wall stresses (MPa): box σx, σy, σz (means of opposite walls); cylinder σr, σz.
+pub fn wall_stresses(spec: &Specimen) -> [f64; 3] {
+    let w = &spec.sim.walls;
+    let m = |a: usize, b: usize| 0.5 * (w[a].stress + w[b].stress) / 1e6;
+    match spec.shape {
+        Shape::Box { .. } => [m(0, 1), m(2, 3), m(4, 5)],
+        Shape::Cylinder { .. } => [w[0].stress / 1e6, m(1, 2), 0.0],
+    }
+}
+
+fn block_spheres(grid: &Grid, sizing: SphereSizing) -> MeasureSet {
+    let mut s = Vec::with_capacity(grid.n_blocks());
+    for b in 0..grid.n_blocks() {
+        let e = grid.block_extent(b);
+        let rc = 0.5 * (e.r[0] + e.r[1]);
+        let r = sphere_radius_for_block(
+            e.r[1] - e.r[0],
+            rc,
+            e.theta[1] - e.theta[0],
+            e.z[1] - e.z[0],
+            sizing,
+        );
+        s.push(MeasureSphere {
+            centre: grid.block_centre(b),
+            radius: r,
+        });
+    }
+    MeasureSet::new(s, MeasureOptions::default())
+}

@@ -1,0 +1,221 @@
+//! The coupled DEM–flow model (issue 6): mass conservation to the grain, two-way coupling
+//! of sand loss into permeability and flow rate, and a small coupled run in which a high
+//! outer pressure produces more sand than a low one.
+
+use glam::DVec2;
+use sanding::coupling::*;
+use sanding::dem::BondMaterial;
+use sanding::flow::{two_zone_inflow, FlowParams};
+use sanding::specimen::*;
+use sanding::units::{DARCY, MPA};
+use std::sync::OnceLock;
+
+/// A small bonded, loaded, drilled block shared by the tests (weak bonds so that the hole
+/// degrades at a modest stress).
+fn prepared() -> &'static Specimen {
+    static S: OnceLock<Specimen> = OnceLock::new();
+    S.get_or_init(|| {
+        std::env::set_var("SANDING_QUIET", "1");
+        let g = GenerationParams {
+            shape: ShapeParams::Box {
+                x: 0.05,
+                y: 0.05,
+                z: 0.010,
+            },
+            porosity: 0.40,
+            generation_friction: Some(0.3),
+            seed: 21,
+            criterion: EquilibriumCriterion {
+                max_steps: 20_000,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        let mut s = generate(&g).unwrap();
+        bond(
+            &mut s,
+            &BondingParams {
+                material: BondMaterial {
+                    tensile_strength: 8e6,
+                    shear_strength: 16e6,
+                    ..BondMaterial::default()
+                },
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        let crit = EquilibriumCriterion {
+            max_steps: 30_000,
+            ..Default::default()
+        };
+        load(
+            &mut s,
+            &Loading::Box {
+                sigma: [12e6, 12e6, 12e6],
+                vertical_fixed: true,
+            },
+            0.5,
+            &crit,
+        )
+        .unwrap();
+        drill(
+            &mut s,
+            &DrillParams {
+                radius: 6e-3,
+                stages: 5,
+                steps_per_stage: 300,
+                criterion: EquilibriumCriterion {
+                    max_steps: 5_000,
+                    ..Default::default()
+                },
+            },
+        )
+        .unwrap();
+        s
+    })
+}
+
+fn params() -> CouplingParams {
+    CouplingParams {
+        flow: FlowParams {
+            nr: 3,
+            ntheta: 8,
+            nz: 1,
+            r_outer: 22e-3,
+            ..FlowParams::default()
+        },
+        dem_steps_per_iteration: 1500,
+        ..Default::default()
+    }
+}
+
+fn schedule(p0: f64, iterations: u32) -> Vec<LoadStep> {
+    vec![LoadStep {
+        sigma: [12e6, 12e6],
+        p0,
+        max_time: 1.0,
+        min_iterations: iterations,
+    }]
+}
+
+fn run(p0: f64, iterations: usize) -> Coupled {
+    let mut c = Coupled::new(prepared().clone(), params(), schedule(p0, 100)).unwrap();
+    c.run_dry(500).unwrap();
+    for _ in 0..iterations {
+        c.iterate().unwrap();
+    }
+    c
+}
+
+/// Every block holds at least 6 balls (the paper's rule for the grid, §4.2).
+#[test]
+fn coarse_grid_blocks_hold_six_balls() {
+    let c = Coupled::new(prepared().clone(), params(), schedule(1e6, 1)).unwrap();
+    let p = &c.spec.sim.particles;
+    let mut counts = vec![0; c.grid.n_blocks()];
+    for x in &p.pos {
+        if let Some(b) = c.grid.block_containing(*x) {
+            counts[b] += 1;
+        }
+    }
+    assert!(counts.iter().all(|&n| n >= 6), "{counts:?}");
+}
+
+/// High outer pressure produces clearly more sand than low, with fixed seeds; broken bonds
+/// lie near the hole; mass is conserved to the grain.
+#[test]
+fn high_p0_produces_more_sand_and_mass_is_conserved() {
+    let low = run(0.2 * MPA, 6);
+    let high = run(8.0 * MPA, 6);
+    let m_low = low.state.produced_mass;
+    let m_high = high.state.produced_mass;
+    eprintln!("produced low {:.4} g high {:.4} g", m_low * 1e3, m_high * 1e3);
+    assert!(m_high > 2.0 * m_low && m_high > 0.0, "low {m_low} high {m_high}");
+    for c in [&low, &high] {
+        let (init, rem, drilled, pre, flow) = c.mass_balance();
+        let total = rem + drilled + pre + flow;
+        assert!(((init - total) / init).abs() < 1e-12, "{init} vs {total}");
+        // To the last grain: counts balance too.
+        let n0 = c.state.origin.iter().filter(|o| !o[0].is_nan()).count();
+        let produced = c.state.produced.len();
+        assert_eq!(n0, c.spec.sim.particles.len() + produced);
+        // The breaks since drilling began concentrate at the hole: more than half of them
+        // lie within twice the hole radius, a ring of 14 % of the block's area.
+        let t0 = c.spec.drill_time.unwrap();
+        let r: Vec<f64> = c
+            .spec
+            .sim
+            .breaks
+            .iter()
+            .filter(|b| b.time >= t0 && b.mode != sanding::dem::BreakMode::Removal)
+            .map(|b| (DVec2::new(b.point.x, b.point.y) - c.spec.axis).length())
+            .collect();
+        let near = r.iter().filter(|&&x| x < 12e-3).count();
+        eprintln!("breaks since drilling: {} of {} within 12 mm", near, r.len());
+        assert!(!r.is_empty() && 2 * near > r.len(), "{near} of {}", r.len());
+        // The record has one row per iteration with the flow rate into the hole.
+        assert_eq!(c.state.records.len(), 6);
+        assert!(c.state.records.iter().all(|r| r.flow_rate_cm3_s > 0.0));
+    }
+}
+
+/// A block driven to the sanded state gets its permeability from Eq. 16 (or the fully
+/// sanded value); the next solve's flow rate rises and agrees within 5 % with the two-zone
+/// series estimate.
+#[test]
+fn sanded_ring_raises_flow_rate_as_two_zone_estimate() {
+    let mut c = Coupled::new(prepared().clone(), params(), schedule(1.0 * MPA, 100)).unwrap();
+    c.iterate().unwrap();
+    c.iterate().unwrap();
+    let q_before = c.state.records.last().unwrap().flow_rate_cm3_s;
+    let r = c.grid.radii().to_vec();
+    // Remove every grain of the first ring, as if produced.
+    let p = &c.spec.sim.particles;
+    let axis = c.spec.axis;
+    let mask: Vec<bool> = p
+        .pos
+        .iter()
+        .map(|x| (DVec2::new(x.x, x.y) - axis).length() < r[1])
+        .collect();
+    c.spec.sim.delete_balls(&mask).unwrap();
+    c.iterate().unwrap();
+    let ring0: Vec<usize> = (0..c.grid.n_blocks())
+        .filter(|&b| c.grid.block_ijk(b)[0] == 0)
+        .collect();
+    for &b in &ring0 {
+        let st = &c.state.blocks[b].state;
+        assert!(st.sanded, "block {b} should be sanding");
+        assert!(c.grid.permeability[b] > 5.0 * 0.5 * DARCY, "k = {}", c.grid.permeability[b] / DARCY);
+    }
+    let q_after = c.state.records.last().unwrap().flow_rate_cm3_s;
+    assert!(q_after > 1.2 * q_before, "{q_before} → {q_after}");
+    // Two-zone estimate: the harmonic mean around the ring of each zone's permeability is
+    // what a radial series flow sees per sector; average over sectors.
+    let k_of = |i: usize| {
+        let ks: Vec<f64> = (0..c.grid.n_blocks())
+            .filter(|&b| c.grid.block_ijk(b)[0] == i)
+            .map(|b| c.grid.permeability[b])
+            .collect();
+        ks.iter().sum::<f64>() / ks.len() as f64
+    };
+    // Rings 1.. in series, replaced by their log-weighted harmonic mean.
+    let mut resist = 0.0;
+    for i in 1..c.grid.nr() {
+        resist += (r[i + 1] / r[i]).ln() / k_of(i);
+    }
+    let k_outer = (r[c.grid.nr()] / r[1]).ln() / resist;
+    let fp = &c.state.params.flow;
+    let est = two_zone_inflow(
+        [k_of(0), k_outer],
+        [r[0], r[1], r[c.grid.nr()]],
+        fp.height,
+        fp.viscosity,
+        c.field.p_outer - fp.p_inner,
+    ) / 1e-6;
+    // The solve is transient; compare with a steady solve of the same field.
+    let mut field = c.field.clone();
+    let mut solver = sanding::flow::DarcySolver::new(&c.grid).unwrap();
+    let steady = solver.steady(&c.grid, fp.p_inner, c.field.p_outer, &mut field).unwrap().inner / 1e-6;
+    eprintln!("q before {q_before:.3}, after {q_after:.3}, steady {steady:.3}, two-zone {est:.3} cm3/s");
+    assert!(((steady - est) / est).abs() < 0.05, "steady {steady} vs two-zone {est}");
+}
