@@ -45,6 +45,8 @@ pub struct BenchResult {
     pub particles: usize,
     pub contacts_start: usize,
     pub contacts: usize,
+    /// Listed neighbour pairs (within the skin) at the end.
+    pub pairs: usize,
     pub bonds_start: usize,
     pub bonds: usize,
     pub steps: u64,
@@ -53,7 +55,22 @@ pub struct BenchResult {
     pub particle_steps_per_s: f64,
     pub stage_seconds: std::collections::BTreeMap<String, f64>,
     pub rebuilds: u64,
+    /// CPU time (user + system, all threads) per step, from `/proc/self/stat` (Linux);
+    /// unlike `seconds_per_step` it hardly changes when other jobs share the cores.
+    pub cpu_seconds_per_step: Option<f64>,
     pub state_hash: String,
+}
+
+/// CPU time of this process so far (s), from `/proc/self/stat`; `None` off Linux.
+pub fn process_cpu_seconds() -> Option<f64> {
+    let s = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the command name (which is in parentheses and may hold spaces).
+    let rest = &s[s.rfind(')')? + 2..];
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let utime: f64 = f.get(11)?.parse().ok()?;
+    let stime: f64 = f.get(12)?.parse().ok()?;
+    // USER_HZ is 100 on every Linux configuration in use.
+    Some((utime + stime) / 100.0)
 }
 
 /// Reads whitespace-separated `x y z radius` lines in metres (`#` starts a comment);
@@ -160,9 +177,13 @@ pub fn run_case(
     let bonds_start = sim.intact_bond_count();
     sim.times = Default::default();
     let rebuilds0 = sim.rebuilds();
+    let cpu0 = process_cpu_seconds();
     let t0 = Instant::now();
     sim.run(steps)?;
     let wall = t0.elapsed().as_secs_f64();
+    let cpu = process_cpu_seconds()
+        .zip(cpu0)
+        .map(|(b, a)| (b - a) / steps.max(1) as f64);
     let n = sim.particles.len();
     Ok(BenchResult {
         case: if bonded { "bonded" } else { "linear" }.into(),
@@ -170,6 +191,7 @@ pub fn run_case(
         particles: n,
         contacts_start,
         contacts: sim.contact_count(),
+        pairs: sim.pairs().len(),
         bonds_start,
         bonds: sim.intact_bond_count(),
         steps,
@@ -183,6 +205,128 @@ pub fn run_case(
             .map(|(k, v)| (k.to_string(), *v))
             .collect(),
         rebuilds: sim.rebuilds() - rebuilds0,
+        cpu_seconds_per_step: cpu,
         state_hash: format!("{:016x}", sim.state_hash()),
     })
+}
+
+/// What a LIGGGHTS run of the shared input measured.
+#[derive(Clone, Debug, Serialize)]
+pub struct LiggghtsResult {
+    pub code: String,
+    pub ranks: usize,
+    pub particles: usize,
+    pub steps: u64,
+    pub warmup: u64,
+    /// `Loop time` of the timed run (s).
+    pub loop_seconds: f64,
+    pub seconds_per_step: f64,
+    pub particle_steps_per_s: f64,
+    /// Ball–ball contacts at the end (the input's `v_ncont`), if printed.
+    pub contacts: Option<f64>,
+}
+
+/// Finds an executable on `PATH`.
+pub fn find_in_path(name: &str) -> Option<std::path::PathBuf> {
+    let path = std::env::var_os("PATH")?;
+    std::env::split_paths(&path)
+        .map(|d| d.join(name))
+        .find(|p| p.is_file())
+}
+
+/// How to get LIGGGHTS when it is missing.
+pub const LIGGGHTS_HINT: &str = "LIGGGHTS is not installed (no `liggghts` and `mpirun` on PATH); \
+install it with `apt-get install -y liggghts` (Debian/Ubuntu, LIGGGHTS-PUBLIC 3.8) to get the \
+side-by-side figure";
+
+/// Runs LIGGGHTS on the shared benchmark input (`dir` holds `liggghts-bench.in` and
+/// `bench_liggghts.data.gz`, as `../shared/bench/` does) with `ranks` MPI ranks, `warmup`
+/// untimed and `steps` timed steps, in a temporary folder that is removed afterwards. This is
+/// what `run-liggghts.sh` does, from Rust. `Ok(None)` when LIGGGHTS is not installed.
+pub fn run_liggghts(
+    dir: &Path,
+    ranks: usize,
+    warmup: u64,
+    steps: u64,
+) -> Result<Option<LiggghtsResult>, DemError> {
+    let (Some(liggghts), Some(mpirun)) = (find_in_path("liggghts"), find_in_path("mpirun")) else {
+        return Ok(None);
+    };
+    let input = dir.join("liggghts-bench.in");
+    let data = dir.join("bench_liggghts.data.gz");
+    for f in [&input, &data] {
+        if !f.is_file() {
+            return Err(DemError::Format(format!(
+                "LIGGGHTS input {} not found (pass --liggghts-input DIR)",
+                f.display()
+            )));
+        }
+    }
+    let work = std::env::temp_dir().join(format!("sanding-liggghts-{}", std::process::id()));
+    std::fs::create_dir_all(&work)?;
+    let result = (|| -> Result<LiggghtsResult, DemError> {
+        let mut gz = flate2::read::GzDecoder::new(std::fs::File::open(&data)?);
+        let mut unzipped = std::fs::File::create(work.join("bench_liggghts.data"))?;
+        std::io::copy(&mut gz, &mut unzipped)?;
+        std::fs::copy(&input, work.join("liggghts-bench.in"))?;
+        let out = std::process::Command::new(mpirun)
+            .current_dir(&work)
+            .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
+            .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
+            .args(["--allow-run-as-root", "--oversubscribe", "-np"])
+            .arg(ranks.to_string())
+            .arg(liggghts)
+            .args(["-in", "liggghts-bench.in", "-var", "NSTEP"])
+            .arg(steps.to_string())
+            .args(["-var", "NWARM"])
+            .arg(warmup.to_string())
+            .args(["-log", "log.lammps"])
+            .output()?;
+        let log = std::fs::read_to_string(work.join("log.lammps")).unwrap_or_default();
+        let loop_seconds = log
+            .lines()
+            .rfind(|l| l.starts_with("Loop time of"))
+            .and_then(|l| l.split_whitespace().nth(3))
+            .and_then(|t| t.parse::<f64>().ok())
+            .ok_or_else(|| {
+                DemError::Format(format!(
+                    "LIGGGHTS run failed (exit {}): {}",
+                    out.status,
+                    String::from_utf8_lossy(&out.stderr)
+                        .lines()
+                        .chain(String::from_utf8_lossy(&out.stdout).lines())
+                        .filter(|l| !l.trim().is_empty())
+                        .take(5)
+                        .collect::<Vec<_>>()
+                        .join(" | ")
+                ))
+            })?;
+        let mut contacts = None;
+        let mut atoms = None;
+        let mut timed = false;
+        for l in log.lines() {
+            if l.contains("TIMED_RUN_START") {
+                timed = true;
+            }
+            let f: Vec<&str> = l.split_whitespace().collect();
+            if timed && f.len() >= 5 && f[0].parse::<u64>().is_ok() {
+                contacts = f[3].parse::<f64>().ok();
+                atoms = f[1].parse::<usize>().ok();
+            }
+        }
+        let particles = atoms.unwrap_or(50_000);
+        Ok(LiggghtsResult {
+            code: "liggghts".into(),
+            ranks,
+            particles,
+            steps,
+            warmup,
+            loop_seconds,
+            seconds_per_step: loop_seconds / steps.max(1) as f64,
+            particle_steps_per_s: particles as f64 * steps as f64 / loop_seconds,
+            contacts,
+        })
+    })();
+    let _ = std::fs::remove_dir_all(&work);
+    result.map(Some)
 }

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 use anyhow::{bail, Context};
 use clap::{Args, ValueEnum};
 use glam::DVec3;
-use sanding::bench::{prepare, read_packing, run_case, BenchModel};
+use sanding::bench::{prepare, read_packing, run_case, run_liggghts, BenchModel, LIGGGHTS_HINT};
 
 #[derive(Debug, Clone, Copy, ValueEnum, PartialEq, Eq)]
 pub enum Case {
@@ -62,6 +62,14 @@ pub struct BenchArgs {
     /// Print one JSON object per case instead of text.
     #[arg(long)]
     json: bool,
+    /// Then run LIGGGHTS on the shared input with as many MPI ranks as threads, the same
+    /// warm-up and timed steps, and print the ratio (needs `apt-get install -y liggghts`).
+    #[arg(long)]
+    liggghts: bool,
+    /// Folder with `liggghts-bench.in` and `bench_liggghts.data.gz`; default: the
+    /// --packing file's folder, else `../shared/bench`.
+    #[arg(long, value_name = "DIR")]
+    liggghts_input: Option<PathBuf>,
 }
 
 fn parse_box(s: &str) -> anyhow::Result<(DVec3, DVec3)> {
@@ -123,8 +131,12 @@ pub fn run(a: BenchArgs) -> anyhow::Result<()> {
             Case::Bonded => &[true],
             Case::Both => &[false, true],
         };
+        let mut linear_rate = None;
         for &bonded in cases {
             let r = run_case(&base, bonded, a.warmup, a.steps)?;
+            if !bonded {
+                linear_rate = Some(r.particle_steps_per_s);
+            }
             if a.json {
                 println!("{}", serde_json::to_string(&r)?);
             } else {
@@ -134,12 +146,16 @@ pub fn run(a: BenchArgs) -> anyhow::Result<()> {
                     "  contacts start/end   {} / {}",
                     r.contacts_start, r.contacts
                 );
+                println!("  listed pairs         {}", r.pairs);
                 println!("  bonds start/end      {} / {}", r.bonds_start, r.bonds);
                 println!(
                     "  steps                {} (dt {:.3e} s, {} rebuilds)",
                     r.steps, r.dt, r.rebuilds
                 );
                 println!("  seconds per step     {:.4e}", r.seconds_per_step);
+                if let Some(c) = r.cpu_seconds_per_step {
+                    println!("  CPU seconds per step {c:.4e} (all threads)");
+                }
                 println!("  particle-steps/s     {:.3e}", r.particle_steps_per_s);
                 let total: f64 = r.stage_seconds.values().sum();
                 for (k, v) in &r.stage_seconds {
@@ -150,6 +166,52 @@ pub fn run(a: BenchArgs) -> anyhow::Result<()> {
                     );
                 }
                 println!("  state_hash           {}", r.state_hash);
+            }
+        }
+        if a.liggghts {
+            let dir = a.liggghts_input.clone().unwrap_or_else(|| {
+                a.packing
+                    .as_deref()
+                    .and_then(|p| p.parent())
+                    .filter(|d| d.join("liggghts-bench.in").is_file())
+                    .map(|d| d.to_path_buf())
+                    .unwrap_or_else(|| PathBuf::from("../shared/bench"))
+            });
+            let ranks = rayon::current_num_threads();
+            if !a.json {
+                eprintln!(
+                    "running LIGGGHTS on {} ({ranks} ranks, {} + {} steps)...",
+                    dir.display(),
+                    a.warmup,
+                    a.steps
+                );
+            }
+            match run_liggghts(&dir, ranks, a.warmup, a.steps)? {
+                None => eprintln!("{LIGGGHTS_HINT}"),
+                Some(l) => {
+                    let ratio = linear_rate.map(|s| s / l.particle_steps_per_s);
+                    if a.json {
+                        let mut v = serde_json::to_value(&l)?;
+                        v["sanding_over_liggghts"] = serde_json::json!(ratio);
+                        println!("{v}");
+                    } else {
+                        println!("LIGGGHTS 3.8 ({} ranks, same input)", l.ranks);
+                        println!("  particles            {}", l.particles);
+                        if let Some(c) = l.contacts {
+                            println!("  contacts end         {c}");
+                        }
+                        println!(
+                            "  steps                {} after {} warm-up",
+                            l.steps, l.warmup
+                        );
+                        println!("  seconds per step     {:.4e}", l.seconds_per_step);
+                        println!("  particle-steps/s     {:.3e}", l.particle_steps_per_s);
+                        match ratio {
+                            Some(r) => println!("sanding linear / LIGGGHTS = {r:.2}"),
+                            None => println!("(run --case linear or both for the ratio)"),
+                        }
+                    }
+                }
             }
         }
         Ok(())

@@ -9,6 +9,7 @@
 
 pub mod bond;
 pub mod contact;
+mod kernel;
 pub mod neighbours;
 pub mod params;
 pub mod particles;

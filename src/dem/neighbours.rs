@@ -34,10 +34,21 @@ impl Pair {
 
 /// Per-pair result of a force kernel: force on B and the moments on A and B.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[repr(C)]
 pub struct PairOut {
     pub f: DVec3,
     pub ta: DVec3,
     pub tb: DVec3,
+}
+
+impl PairOut {
+    /// The moment on A (`side == 0`) or on B (`side == 1`), picked without a branch.
+    #[inline(always)]
+    pub fn moment(&self, side: usize) -> DVec3 {
+        assert!(side < 2);
+        // SAFETY: `repr(C)` lays `ta` and `tb` out back to back, and side < 2.
+        unsafe { *(&self.ta as *const DVec3).add(side) }
+    }
 }
 
 /// Per-ball lists of the pairs (or bonds) a ball takes part in, sorted by the partner's id,
@@ -47,10 +58,15 @@ pub struct PairOut {
 pub struct Incidence {
     pub start: Vec<u32>,
     pub entries: Vec<u32>,
+    /// Reused buffers: fill cursors and the partner id of each entry (sort keys).
+    fill: Vec<u32>,
+    key: Vec<u64>,
 }
 
 impl Incidence {
-    /// Builds the incidence of `n` balls over items given as (a, b) index pairs.
+    /// Builds the incidence of `n` balls over items given as (a, b) index pairs. Reuses its
+    /// buffers, so a rebuild allocates nothing once they have grown; the per-ball sort is an
+    /// insertion sort on (partner id, entry), in parallel over balls.
     pub fn build(
         &mut self,
         n: usize,
@@ -66,50 +82,81 @@ impl Incidence {
         for i in 0..n {
             self.start[i + 1] += self.start[i];
         }
+        let total = self.start[n] as usize;
         self.entries.clear();
-        self.entries.resize(self.start[n] as usize, 0);
-        let mut fill: Vec<u32> = self.start[..n].to_vec();
-        let mut partner: Vec<u32> = vec![0; self.entries.len()];
+        self.entries.resize(total, 0);
+        self.key.clear();
+        self.key.resize(total, 0);
+        self.fill.clear();
+        self.fill.extend_from_slice(&self.start[..n]);
         for (k, (a, b)) in items.enumerate() {
             let k = k as u32;
-            let fa = &mut fill[a as usize];
+            let fa = &mut self.fill[a as usize];
             self.entries[*fa as usize] = k << 1;
-            partner[*fa as usize] = b;
+            self.key[*fa as usize] = ids[b as usize];
             *fa += 1;
-            let fb = &mut fill[b as usize];
+            let fb = &mut self.fill[b as usize];
             self.entries[*fb as usize] = (k << 1) | 1;
-            partner[*fb as usize] = a;
+            self.key[*fb as usize] = ids[a as usize];
             *fb += 1;
         }
         // Sort each ball's entries by the partner's id (ties cannot occur for pairs; for
         // bonds between the same two balls the item index breaks them).
-        let start = &self.start;
-        let mut rest: &mut [u32] = &mut self.entries;
-        let mut rest_p: &mut [u32] = &mut partner;
-        let mut segs = Vec::with_capacity(n);
-        for i in 0..n {
-            let len = (start[i + 1] - start[i]) as usize;
-            let (s, r) = rest.split_at_mut(len);
-            let (p, rp) = rest_p.split_at_mut(len);
-            rest = r;
-            rest_p = rp;
-            segs.push((s, p));
-        }
-        segs.into_par_iter().with_min_len(256).for_each(|(s, p)| {
-            if s.len() > 1 {
-                let mut tmp: Vec<(u64, u32)> = s
-                    .iter()
-                    .zip(p.iter())
-                    .map(|(&e, &q)| (ids[q as usize], e))
-                    .collect();
-                tmp.sort_unstable();
-                for (d, (_, e)) in s.iter_mut().zip(tmp) {
-                    *d = e;
+        par_rows(
+            &self.start,
+            0,
+            n,
+            &mut self.entries,
+            &mut self.key,
+            &|_, e, k| {
+                for x in 1..e.len() {
+                    let (ex, kx) = (e[x], k[x]);
+                    let mut y = x;
+                    while y > 0 && (k[y - 1], e[y - 1]) > (kx, ex) {
+                        e[y] = e[y - 1];
+                        k[y] = k[y - 1];
+                        y -= 1;
+                    }
+                    e[y] = ex;
+                    k[y] = kx;
                 }
-            }
-        });
+            },
+        );
     }
 }
+
+/// Calls `f(i, row_a, row_b)` for every ball `i` in `i0..i1`, where the rows are ball `i`'s
+/// segments `start[i]..start[i+1]` (relative to `start[i0]`) of `a` and `b`, in parallel by
+/// recursive halving (no allocation).
+pub(crate) fn par_rows<A: Send, B: Send>(
+    start: &[u32],
+    i0: usize,
+    i1: usize,
+    a: &mut [A],
+    b: &mut [B],
+    f: &(impl Fn(usize, &mut [A], &mut [B]) + Sync),
+) {
+    const GRAIN: usize = 1024;
+    if i1 - i0 <= GRAIN {
+        let base = start[i0] as usize;
+        for i in i0..i1 {
+            let (s, e) = (start[i] as usize - base, start[i + 1] as usize - base);
+            f(i, &mut a[s..e], &mut b[s..e]);
+        }
+        return;
+    }
+    let mid = (i0 + i1) / 2;
+    let cut = (start[mid] - start[i0]) as usize;
+    let (al, ar) = a.split_at_mut(cut);
+    let (bl, br) = b.split_at_mut(cut);
+    rayon::join(
+        || par_rows(start, i0, mid, al, bl, f),
+        || par_rows(start, mid, i1, ar, br, f),
+    );
+}
+
+/// Balls per block of the neighbour search.
+const BLOCK: usize = 1024;
 
 /// Reusable buffers of the neighbour search.
 #[derive(Clone, Debug, Default)]
@@ -117,8 +164,10 @@ pub struct NeighbourScratch {
     cell_start: Vec<u32>,
     cell_items: Vec<u32>,
     cell_of: Vec<u32>,
+    fill: Vec<u32>,
     nbr_start: Vec<u32>,
-    nbr: Vec<u32>,
+    /// Per block of [`BLOCK`] balls: the neighbours of its balls, row after row.
+    blocks: Vec<Vec<u32>>,
     /// Number of rebuilds so far.
     pub rebuilds: u64,
 }
@@ -163,16 +212,16 @@ fn for_neighbours(
     let hi = |k: usize| (c[k] + 1).min(grid.dims[k] - 1);
     for cz in lo(2)..=hi(2) {
         for cy in lo(1)..=hi(1) {
-            for cx in lo(0)..=hi(0) {
-                let cell = grid.index([cx, cy, cz]);
-                for &j in &cell_items[cell_start[cell] as usize..cell_start[cell + 1] as usize] {
-                    if j as usize <= i {
-                        continue;
-                    }
-                    let cut = ri + parts.radius[j as usize] + skin;
-                    if (parts.pos[j as usize] - xi).length_squared() < cut * cut {
-                        f(j);
-                    }
+            let row = grid.index([0, cy, cz]);
+            let items =
+                &cell_items[cell_start[row + lo(0)] as usize..cell_start[row + hi(0) + 1] as usize];
+            for &j in items {
+                if j as usize <= i {
+                    continue;
+                }
+                let cut = ri + parts.radius[j as usize] + skin;
+                if (parts.pos[j as usize] - xi).length_squared() < cut * cut {
+                    f(j);
                 }
             }
         }
@@ -180,6 +229,11 @@ fn for_neighbours(
 }
 
 /// Rebuilds the pair list into `out`, carrying shear history from `old` (sorted by key).
+///
+/// One pass over the cell list per block of balls, into reused per-block buffers (the
+/// old code counted and then filled, visiting every neighbourhood twice); the three cells
+/// of a cell row are contiguous in the cell list and scanned as one range; the merge with
+/// the old list runs in parallel over balls, each block starting from a binary search.
 pub fn build_pairs(
     parts: &Particles,
     skin: f64,
@@ -232,8 +286,12 @@ pub fn build_pairs(
 
     // Counting sort of balls into cells.
     s.cell_of.clear();
+    s.cell_of.resize(n, 0);
     s.cell_of
-        .extend(parts.pos.iter().map(|&x| grid.index(grid.coords(x)) as u32));
+        .par_iter_mut()
+        .zip(parts.pos.par_iter())
+        .with_min_len(4096)
+        .for_each(|(c, &x)| *c = grid.index(grid.coords(x)) as u32);
     s.cell_start.clear();
     s.cell_start.resize(ncell + 1, 0);
     for &c in &s.cell_of {
@@ -244,65 +302,59 @@ pub fn build_pairs(
     }
     s.cell_items.clear();
     s.cell_items.resize(n, 0);
-    {
-        let mut fill = s.cell_start.clone();
-        for (i, &c) in s.cell_of.iter().enumerate() {
-            s.cell_items[fill[c as usize] as usize] = i as u32;
-            fill[c as usize] += 1;
-        }
+    s.fill.clear();
+    s.fill.extend_from_slice(&s.cell_start[..ncell]);
+    for (i, &c) in s.cell_of.iter().enumerate() {
+        s.cell_items[s.fill[c as usize] as usize] = i as u32;
+        s.fill[c as usize] += 1;
     }
 
-    // Pass 1: count neighbours per ball. Pass 2: fill and sort them.
-    let (cs, ci) = (&s.cell_start, &s.cell_items);
+    // One pass: neighbours of each block of balls into the block's buffer, rows sorted;
+    // row lengths into nbr_start[i + 1].
+    let nblocks = n.div_ceil(BLOCK);
+    if s.blocks.len() < nblocks {
+        s.blocks.resize_with(nblocks, Vec::new);
+    }
     s.nbr_start.clear();
     s.nbr_start.resize(n + 1, 0);
-    s.nbr_start[1..]
+    let (cs, ci) = (&s.cell_start, &s.cell_items);
+    s.blocks[..nblocks]
         .par_iter_mut()
+        .zip(s.nbr_start[1..].par_chunks_mut(BLOCK))
         .enumerate()
-        .with_min_len(512)
-        .for_each(|(i, c)| {
-            let mut k = 0u32;
-            for_neighbours(i, parts, &grid, cs, ci, skin, |_| k += 1);
-            *c = k;
+        .for_each(|(k, (buf, counts))| {
+            buf.clear();
+            for (d, c) in counts.iter_mut().enumerate() {
+                let i = k * BLOCK + d;
+                let from = buf.len();
+                for_neighbours(i, parts, &grid, cs, ci, skin, |j| buf.push(j));
+                buf[from..].sort_unstable();
+                *c = (buf.len() - from) as u32;
+            }
         });
     for i in 0..n {
         s.nbr_start[i + 1] += s.nbr_start[i];
     }
-    s.nbr.clear();
-    s.nbr.resize(s.nbr_start[n] as usize, 0);
-    {
-        const CHUNK: usize = 512;
-        let mut chunks = Vec::with_capacity(n / CHUNK + 1);
-        let mut rest: &mut [u32] = &mut s.nbr;
-        let mut i0 = 0;
-        while i0 < n {
-            let i1 = (i0 + CHUNK).min(n);
-            let len = (s.nbr_start[i1] - s.nbr_start[i0]) as usize;
-            let (c, r) = rest.split_at_mut(len);
-            rest = r;
-            chunks.push((i0, i1, c));
-            i0 = i1;
-        }
-        let ns = &s.nbr_start;
-        chunks.into_par_iter().for_each(|(i0, i1, c)| {
-            let base = ns[i0] as usize;
-            for i in i0..i1 {
-                let seg = &mut c[ns[i] as usize - base..ns[i + 1] as usize - base];
-                let mut k = 0;
-                for_neighbours(i, parts, &grid, cs, ci, skin, |j| {
-                    seg[k] = j;
-                    k += 1;
-                });
-                seg.sort_unstable();
-            }
-        });
-    }
 
-    // Merge with the old list to keep shear history.
-    out.reserve(s.nbr.len());
-    let mut o = 0;
-    for i in 0..n {
-        for &j in &s.nbr[s.nbr_start[i] as usize..s.nbr_start[i + 1] as usize] {
+    // Merge with the old list to keep shear history, in parallel over balls.
+    let total = s.nbr_start[n] as usize;
+    out.resize(
+        total,
+        Pair {
+            a: 0,
+            b: 0,
+            fs: DVec3::ZERO,
+        },
+    );
+    let ns = &s.nbr_start;
+    let blocks = &s.blocks;
+    let mut units = vec![(); total]; // zero-sized: no allocation
+    par_rows(ns, 0, n, out, &mut units, &|i, row, _| {
+        let k = i / BLOCK;
+        let base = ns[k * BLOCK] as usize;
+        let nb = &blocks[k][ns[i] as usize - base..ns[i + 1] as usize - base];
+        let mut o = old.partition_point(|q| q.key() < (i as u32, 0));
+        for (slot, &j) in row.iter_mut().zip(nb) {
             let key = (i as u32, j);
             while o < old.len() && old[o].key() < key {
                 o += 1;
@@ -317,9 +369,9 @@ pub fn build_pairs(
             } else {
                 (j, i as u32)
             };
-            out.push(Pair { a, b, fs });
+            *slot = Pair { a, b, fs };
         }
-    }
+    });
 }
 
 /// A spatial order of the balls (by cell of a coarse grid, then by index): applying it

@@ -11,6 +11,7 @@ use serde::{Deserialize, Serialize};
 
 use super::bond::{Bond, BreakEvent, BreakMode, BROKE_SHEAR, BROKE_TENSION, GONE, INTACT};
 use super::contact::{linear_force, pair_geometry, series, LinearParams};
+use super::kernel::{linear_blocks, LANES};
 use super::neighbours::{build_pairs, spatial_order, Incidence, NeighbourScratch, Pair, PairOut};
 use super::params::{positive, BallMaterial, BondMaterial, DemParams};
 use super::particles::Particles;
@@ -895,6 +896,9 @@ pub(crate) fn contact_point(p: &Particles, a: usize, b: usize) -> DVec3 {
 }
 
 /// Stage 2: linear contact forces per pair, in parallel. Returns the number of touching pairs.
+///
+/// Without viscous dashpots (the common case) whole blocks of pairs go through the
+/// vectorised kernel ([`super::kernel`]), which is bitwise equal to [`contact_pair`].
 fn contact_stage(
     p: &Particles,
     pairs: &mut [Pair],
@@ -902,51 +906,65 @@ fn contact_stage(
     params: &DemParams,
     dt: f64,
 ) -> usize {
+    const CHUNK: usize = 64 * LANES;
     let (bn, bs) = (params.viscous_normal, params.viscous_shear);
+    let viscous = bn > 0.0 || bs > 0.0;
     pairs
-        .par_iter_mut()
-        .zip(out.par_iter_mut())
-        .with_min_len(2048)
-        .map(|(q, o)| {
-            let (a, b) = (q.a as usize, q.b as usize);
-            let (xa, xb) = (p.pos[a], p.pos[b]);
-            let (ra, rb) = (p.radius[a], p.radius[b]);
-            let d = xb - xa;
-            let dist2 = d.length_squared();
-            let rsum = ra + rb;
-            if dist2 >= rsum * rsum || dist2 == 0.0 {
-                q.fs = DVec3::ZERO;
-                *o = PairOut::default();
-                return 0usize;
+        .par_chunks_mut(CHUNK)
+        .zip(out.par_chunks_mut(CHUNK))
+        .map(|(qs, os)| {
+            if !viscous {
+                return linear_blocks(p, qs, os, dt);
             }
-            let dist = dist2.sqrt();
-            let g = pair_geometry(
-                xa, xb, d, dist, ra, rb, p.vel[a], p.vel[b], p.omega[a], p.omega[b],
-            );
-            let kn = series(p.kn[a], p.kn[b]);
-            let ks = series(p.ks[a], p.ks[b]);
-            let (cn, cs) = if bn > 0.0 || bs > 0.0 {
-                let meff = p.mass[a] * p.mass[b] / (p.mass[a] + p.mass[b]);
-                (2.0 * bn * (meff * kn).sqrt(), 2.0 * bs * (meff * ks).sqrt())
-            } else {
-                (0.0, 0.0)
-            };
-            let lp = LinearParams {
-                kn,
-                ks,
-                mu: p.friction[a].min(p.friction[b]),
-                cn,
-                cs,
-            };
-            let f = linear_force(&mut q.fs, &g, &lp, dt);
-            *o = PairOut {
-                f,
-                ta: (g.point - xa).cross(-f),
-                tb: (g.point - xb).cross(f),
-            };
-            1
+            let mut touching = 0;
+            for (q, o) in qs.iter_mut().zip(os.iter_mut()) {
+                touching += contact_pair(p, q, o, bn, bs, dt);
+            }
+            touching
         })
         .sum()
+}
+
+/// The linear contact of one pair (scalar path). Returns 1 when the balls touch.
+#[inline]
+fn contact_pair(p: &Particles, q: &mut Pair, o: &mut PairOut, bn: f64, bs: f64, dt: f64) -> usize {
+    let (a, b) = (q.a as usize, q.b as usize);
+    let (xa, xb) = (p.pos[a], p.pos[b]);
+    let (ra, rb) = (p.radius[a], p.radius[b]);
+    let d = xb - xa;
+    let dist2 = d.length_squared();
+    let rsum = ra + rb;
+    if dist2 >= rsum * rsum || dist2 == 0.0 {
+        q.fs = DVec3::ZERO;
+        *o = PairOut::default();
+        return 0;
+    }
+    let dist = dist2.sqrt();
+    let g = pair_geometry(
+        xa, xb, d, dist, ra, rb, p.vel[a], p.vel[b], p.omega[a], p.omega[b],
+    );
+    let kn = series(p.kn[a], p.kn[b]);
+    let ks = series(p.ks[a], p.ks[b]);
+    let (cn, cs) = if bn > 0.0 || bs > 0.0 {
+        let meff = p.mass[a] * p.mass[b] / (p.mass[a] + p.mass[b]);
+        (2.0 * bn * (meff * kn).sqrt(), 2.0 * bs * (meff * ks).sqrt())
+    } else {
+        (0.0, 0.0)
+    };
+    let lp = LinearParams {
+        kn,
+        ks,
+        mu: p.friction[a].min(p.friction[b]),
+        cn,
+        cs,
+    };
+    let f = linear_force(&mut q.fs, &g, &lp, dt);
+    *o = PairOut {
+        f,
+        ta: (g.point - xa).cross(-f),
+        tb: (g.point - xb).cross(f),
+    };
+    1
 }
 
 /// Stage 3: parallel-bond forces and moments, in parallel. Returns how many broke.
@@ -1040,15 +1058,12 @@ fn gather_stage(
             let mut fs = DVec3::ZERO;
             let mut ms = DVec3::ZERO;
             for (inc, out) in [(pair_inc, pair_out), (bond_inc, bond_out)] {
+                // Branch-free (the side is unpredictable): `fs + f·(−1)` is `fs − f` exactly.
                 for &e in &inc.entries[inc.start[i] as usize..inc.start[i + 1] as usize] {
                     let o = &out[(e >> 1) as usize];
-                    if e & 1 == 1 {
-                        fs += o.f;
-                        ms += o.tb;
-                    } else {
-                        fs -= o.f;
-                        ms += o.ta;
-                    }
+                    let side = (e & 1) as usize;
+                    fs += o.f * ((2 * side) as f64 - 1.0);
+                    ms += o.moment(side);
                 }
             }
             *f = fs;
@@ -1063,15 +1078,8 @@ struct MotionReport {
 
 #[inline(always)]
 fn sign(v: DVec3) -> DVec3 {
-    let s = |x: f64| {
-        if x > 0.0 {
-            1.0
-        } else if x < 0.0 {
-            -1.0
-        } else {
-            0.0
-        }
-    };
+    // Branch-free (velocity signs are unpredictable); 1, −1 or 0 as before (0 for NaN).
+    let s = |x: f64| ((x > 0.0) as i32 - (x < 0.0) as i32) as f64;
     DVec3::new(s(v.x), s(v.y), s(v.z))
 }
 
@@ -1079,34 +1087,39 @@ fn sign(v: DVec3) -> DVec3 {
 /// (spec §1.5). Tracks the largest displacement since the last rebuild and the first
 /// unstable ball (by index, so the report does not depend on the thread count).
 fn motion_stage(p: &mut Particles, pos0: &[DVec3], alpha: f64, dt: f64, vmax: f64) -> MotionReport {
+    const CHUNK: usize = 4096;
     let vmax2 = vmax * vmax;
     p.pos
-        .par_iter_mut()
-        .zip(p.vel.par_iter_mut())
-        .zip(p.omega.par_iter_mut())
-        .zip(p.force.par_iter())
-        .zip(p.moment.par_iter())
-        .zip(p.mass.par_iter())
-        .zip(p.inertia.par_iter())
-        .zip(pos0.par_iter())
+        .par_chunks_mut(CHUNK)
+        .zip(p.vel.par_chunks_mut(CHUNK))
+        .zip(p.omega.par_chunks_mut(CHUNK))
+        .zip(p.force.par_chunks(CHUNK))
+        .zip(p.moment.par_chunks(CHUNK))
+        .zip(p.mass.par_chunks(CHUNK))
+        .zip(p.inertia.par_chunks(CHUNK))
+        .zip(pos0.par_chunks(CHUNK))
         .enumerate()
-        .with_min_len(2048)
-        .fold(
-            || MotionReport {
-                max_disp2: 0.0,
-                bad: None,
-            },
-            |mut r, (i, (((((((x, v), w), &f), &m), &mass), &inertia), &x0))| {
-                let fd = f - f.abs() * sign(*v) * alpha;
-                let md = m - m.abs() * sign(*w) * alpha;
-                *v += fd * (dt / mass);
-                *w += md * (dt / inertia);
-                *x += *v * dt;
-                let s2 = v.length_squared();
-                if s2.is_nan() || s2 > vmax2 || !x.is_finite() || !w.is_finite() {
-                    r.bad = Some(r.bad.map_or(i, |b| b.min(i)));
+        .map(
+            |(c, (((((((xs, vs), ws), fs), ms), mass), inertia), x0s))| {
+                let mut r = MotionReport {
+                    max_disp2: 0.0,
+                    bad: None,
+                };
+                for k in 0..xs.len() {
+                    let (x, v, w) = (&mut xs[k], &mut vs[k], &mut ws[k]);
+                    let (f, m) = (fs[k], ms[k]);
+                    let fd = f - f.abs() * sign(*v) * alpha;
+                    let md = m - m.abs() * sign(*w) * alpha;
+                    *v += fd * (dt / mass[k]);
+                    *w += md * (dt / inertia[k]);
+                    *x += *v * dt;
+                    let s2 = v.length_squared();
+                    if s2.is_nan() || s2 > vmax2 || !x.is_finite() || !w.is_finite() {
+                        let i = c * CHUNK + k;
+                        r.bad = Some(r.bad.map_or(i, |b| b.min(i)));
+                    }
+                    r.max_disp2 = r.max_disp2.max((*x - x0s[k]).length_squared());
                 }
-                r.max_disp2 = r.max_disp2.max((*x - x0).length_squared());
                 r
             },
         )

@@ -1,0 +1,366 @@
+//! The linear contact kernel, vectorised across pairs (issue 7).
+//!
+//! The contact pass is bound by arithmetic (about 110 flops per listed pair), and a pair at a
+//! time leaves the vector units idle. Here pairs are processed in blocks of [`LANES`]: a
+//! gather loop copies each pair's inputs into lane arrays (structure of arrays), a
+//! branch-free loop over the lanes does the arithmetic, which LLVM turns into 4- or 8-wide
+//! vector code, and a scatter loop writes the shear history and the per-pair outputs.
+//!
+//! The lane loop performs exactly the operations of the scalar path
+//! ([`super::contact::pair_geometry`] and [`super::contact::linear_force`]), in the same
+//! order, without fused multiply-adds; branches become selects of values computed either way.
+//! IEEE-754 `+ − × ÷ sqrt` are correctly rounded in vector form too, so every lane is
+//! bitwise equal to the scalar result, and results do not depend on the instruction set the
+//! CPU offers (checked by a unit test below and by the golden file). The vector instruction
+//! set is picked at run time (AVX-512, AVX2, else the baseline SSE2 build).
+
+use glam::DVec3;
+
+use super::neighbours::{Pair, PairOut};
+use super::particles::Particles;
+
+/// Pairs per block.
+pub const LANES: usize = 8;
+
+type V = [f64; LANES];
+
+/// Outputs of one block.
+#[derive(Default)]
+struct Out {
+    fs: [V; 3],
+    f: [V; 3],
+    ta: [V; 3],
+    tb: [V; 3],
+    touch: [u64; LANES],
+}
+
+#[inline(always)]
+fn series(a: f64, b: f64) -> f64 {
+    let s = a + b;
+    let v = a * b / s;
+    if s > 0.0 {
+        v
+    } else {
+        0.0
+    }
+}
+
+/// The branch-free lane loop (no viscous dashpots: the caller uses the scalar path then).
+/// Inputs are read straight from the particle arrays (the compiler emits vector gathers;
+/// copying them into lane arrays first stalls on store forwarding).
+///
+/// # Safety
+/// Every `ia[l]`, `ib[l]` is below `p.len()`, `kk` has [`LANES`] entries and `qs` points
+/// to at least `max(kk) + 1` pairs.
+#[inline(always)]
+unsafe fn lanes(
+    p: &Particles,
+    ia: &[usize; LANES],
+    ib: &[usize; LANES],
+    qs: *const Pair,
+    kk: &[usize],
+    o: &mut Out,
+    dt: f64,
+) {
+    let pos = p.pos.as_ptr();
+    let vel = p.vel.as_ptr();
+    let omega = p.omega.as_ptr();
+    let radius = p.radius.as_ptr();
+    let knp = p.kn.as_ptr();
+    let ksp = p.ks.as_ptr();
+    let fric = p.friction.as_ptr();
+    for l in 0..LANES {
+        let (a, b) = (ia[l], ib[l]);
+        let (pa, pb) = (&*pos.add(a), &*pos.add(b));
+        let (xa, ya, za) = (pa.x, pa.y, pa.z);
+        let (xb, yb, zb) = (pb.x, pb.y, pb.z);
+        let (ra, rb) = (*radius.add(a), *radius.add(b));
+        let (va, vb) = (&*vel.add(a), &*vel.add(b));
+        let (wa, wb) = (&*omega.add(a), &*omega.add(b));
+        let dx = xb - xa;
+        let dy = yb - ya;
+        let dz = zb - za;
+        let dist2 = dx * dx + dy * dy + dz * dz;
+        let rsum = ra + rb;
+        let touch = !(dist2 >= rsum * rsum || dist2 == 0.0);
+        let dist = dist2.sqrt();
+        let nx = dx / dist;
+        let ny = dy / dist;
+        let nz = dz / dist;
+        let overlap = rsum - dist;
+        let arm = ra - 0.5 * overlap;
+        let px = xa + nx * arm;
+        let py = ya + ny * arm;
+        let pz = za + nz * arm;
+        // point − xb and point − xa
+        let (cbx, cby, cbz) = (px - xb, py - yb, pz - zb);
+        let (cax, cay, caz) = (px - xa, py - ya, pz - za);
+        let (wax, way, waz) = (wa.x, wa.y, wa.z);
+        let (wbx, wby, wbz) = (wb.x, wb.y, wb.z);
+        // v = (vb + wb × cb) − (va + wa × ca)
+        let vbx = vb.x + (wby * cbz - cby * wbz);
+        let vby = vb.y + (wbz * cbx - cbz * wbx);
+        let vbz = vb.z + (wbx * cby - cbx * wby);
+        let vax = va.x + (way * caz - cay * waz);
+        let vay = va.y + (waz * cax - caz * wax);
+        let vaz = va.z + (wax * cay - cax * way);
+        let (vx, vy, vz) = (vbx - vax, vby - vay, vbz - vaz);
+        let vn = vx * nx + vy * ny + vz * nz;
+        let (vsx, vsy, vsz) = (vx - nx * vn, vy - ny * vn, vz - nz * vn);
+        let kn = series(*knp.add(a), *knp.add(b));
+        let ks = series(*ksp.add(a), *ksp.add(b));
+        let mu = (*fric.add(a)).min(*fric.add(b));
+        let fn_el = kn * overlap;
+        // rotate the stored shear force into the current contact plane
+        let q = &*qs.add(kk[l]);
+        let (fx0, fy0, fz0) = (q.fs.x, q.fs.y, q.fs.z);
+        let fd = fx0 * nx + fy0 * ny + fz0 * nz;
+        let (ppx, ppy, ppz) = (fx0 - nx * fd, fy0 - ny * fd, fz0 - nz * fd);
+        let lp2 = ppx * ppx + ppy * ppy + ppz * ppz;
+        let fs2 = fx0 * fx0 + fy0 * fy0 + fz0 * fz0;
+        let k = (fs2 / lp2).sqrt();
+        let rot = lp2 > 0.0;
+        let rx = if rot { ppx * k } else { ppx };
+        let ry = if rot { ppy * k } else { ppy };
+        let rz = if rot { ppz * k } else { ppz };
+        let kdt = ks * dt;
+        let sx = rx - vsx * kdt;
+        let sy = ry - vsy * kdt;
+        let sz = rz - vsz * kdt;
+        let fmax = mu * fn_el;
+        let s2 = sx * sx + sy * sy + sz * sz;
+        let sliding = s2 > fmax * fmax;
+        let c = fmax / s2.sqrt();
+        let sx = if sliding { sx * c } else { sx };
+        let sy = if sliding { sy * c } else { sy };
+        let sz = if sliding { sz * c } else { sz };
+        let fx = nx * fn_el + sx;
+        let fy = ny * fn_el + sy;
+        let fz = nz * fn_el + sz;
+        let (mx, my, mz) = (-fx, -fy, -fz);
+        // ta = ca × (−f), tb = cb × f
+        let tax = cay * mz - my * caz;
+        let tay = caz * mx - mz * cax;
+        let taz = cax * my - mx * cay;
+        let tbx = cby * fz - fy * cbz;
+        let tby = cbz * fx - fz * cbx;
+        let tbz = cbx * fy - fx * cby;
+        let z = |v: f64| if touch { v } else { 0.0 };
+        o.fs[0][l] = z(sx);
+        o.fs[1][l] = z(sy);
+        o.fs[2][l] = z(sz);
+        o.f[0][l] = z(fx);
+        o.f[1][l] = z(fy);
+        o.f[2][l] = z(fz);
+        o.ta[0][l] = z(tax);
+        o.ta[1][l] = z(tay);
+        o.ta[2][l] = z(taz);
+        o.tb[0][l] = z(tbx);
+        o.tb[1][l] = z(tby);
+        o.tb[2][l] = z(tbz);
+        o.touch[l] = touch as u64;
+    }
+}
+
+#[inline(always)]
+fn get(v: &[V; 3], l: usize) -> DVec3 {
+    DVec3::new(v[0][l], v[1][l], v[2][l])
+}
+
+/// Processes `pairs` (any length) in blocks of [`LANES`]; the last block is padded with
+/// copies of its first pair, whose results are dropped.
+///
+/// (Compacting the touching pairs first was tried and was slower: three in four listed
+/// pairs touch in a dense packing, and the screening pass costs more than it saves.)
+#[inline(always)]
+fn blocks(p: &Particles, pairs: &mut [Pair], out: &mut [PairOut], dt: f64) -> usize {
+    let n = p.len();
+    assert!(
+        p.pos.len() == n
+            && p.vel.len() == n
+            && p.omega.len() == n
+            && p.radius.len() == n
+            && p.kn.len() == n
+            && p.ks.len() == n
+            && p.friction.len() == n
+            && pairs.len() == out.len()
+    );
+    const ID: [usize; LANES] = {
+        let mut a = [0; LANES];
+        let mut l = 0;
+        while l < LANES {
+            a[l] = l;
+            l += 1;
+        }
+        a
+    };
+    let mut ia = [0usize; LANES];
+    let mut ib = [0usize; LANES];
+    let mut kk = ID;
+    let mut res = Out::default();
+    let mut touching = 0usize;
+    for (qs, os) in pairs.chunks_mut(LANES).zip(out.chunks_mut(LANES)) {
+        let m = qs.len();
+        for l in 0..LANES {
+            let q = &qs[if l < m { l } else { 0 }];
+            let (a, b) = (q.a as usize, q.b as usize);
+            assert!(a < n && b < n);
+            ia[l] = a;
+            ib[l] = b;
+            if m < LANES {
+                kk[l] = if l < m { l } else { 0 };
+            }
+        }
+        // SAFETY: ball indices checked just above; `kk` indexes `qs`.
+        unsafe { lanes(p, &ia, &ib, qs.as_ptr(), &kk, &mut res, dt) };
+        for (l, (q, o)) in qs.iter_mut().zip(os.iter_mut()).enumerate() {
+            q.fs = get(&res.fs, l);
+            *o = PairOut {
+                f: get(&res.f, l),
+                ta: get(&res.ta, l),
+                tb: get(&res.tb, l),
+            };
+            touching += res.touch[l] as usize;
+        }
+    }
+    touching
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512dq,avx512vl,avx2,avx")]
+unsafe fn blocks_avx512(p: &Particles, pairs: &mut [Pair], out: &mut [PairOut], dt: f64) -> usize {
+    blocks(p, pairs, out, dt)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,avx")]
+unsafe fn blocks_avx2(p: &Particles, pairs: &mut [Pair], out: &mut [PairOut], dt: f64) -> usize {
+    blocks(p, pairs, out, dt)
+}
+
+/// Linear contact forces of `pairs`, without viscous dashpots. Returns the number of
+/// touching pairs.
+pub fn linear_blocks(p: &Particles, pairs: &mut [Pair], out: &mut [PairOut], dt: f64) -> usize {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::is_x86_feature_detected!("avx512f")
+            && std::is_x86_feature_detected!("avx512dq")
+            && std::is_x86_feature_detected!("avx512vl")
+        {
+            // SAFETY: the CPU supports the enabled features (checked just above).
+            return unsafe { blocks_avx512(p, pairs, out, dt) };
+        }
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: as above.
+            return unsafe { blocks_avx2(p, pairs, out, dt) };
+        }
+    }
+    blocks(p, pairs, out, dt)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dem::contact::{linear_force, pair_geometry, series, LinearParams};
+    use rand::{Rng, SeedableRng};
+
+    /// Every lane equals the scalar path bit for bit, on every instruction set.
+    #[test]
+    fn lanes_equal_scalar_bitwise() {
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(3);
+        let mut p = Particles::default();
+        let n = 64;
+        for i in 0..n {
+            let x = DVec3::new(rng.gen(), rng.gen(), rng.gen()) * 3e-3;
+            p.push(
+                i as u64,
+                x,
+                rng.gen_range(0.4e-3..1.3e-3),
+                2650.0,
+                rng.gen_range(1e5..1e7),
+                rng.gen_range(0.0..1e6),
+                if i % 7 == 0 { 0.0 } else { rng.gen() },
+            );
+            p.vel[i] = DVec3::new(rng.gen(), rng.gen(), rng.gen()) - 0.5;
+            p.omega[i] = (DVec3::new(rng.gen(), rng.gen(), rng.gen()) - 0.5) * 100.0;
+        }
+        p.pos[5] = p.pos[4]; // coincident centres
+        let mut pairs = Vec::new();
+        for a in 0..n as u32 {
+            for b in a + 1..n as u32 {
+                let fs = match (a + b) % 3 {
+                    0 => DVec3::ZERO,
+                    1 => DVec3::new(rng.gen(), rng.gen(), rng.gen()) - 0.5,
+                    _ => (DVec3::new(rng.gen(), rng.gen(), rng.gen()) - 0.5) * 1e3,
+                };
+                pairs.push(Pair { a, b, fs });
+            }
+        }
+        let dt = 1e-6;
+        let mut expect = pairs.clone();
+        let mut expect_out = vec![PairOut::default(); pairs.len()];
+        let mut expect_touch = 0;
+        for (q, o) in expect.iter_mut().zip(expect_out.iter_mut()) {
+            let (a, b) = (q.a as usize, q.b as usize);
+            let d = p.pos[b] - p.pos[a];
+            let dist2 = d.length_squared();
+            let rsum = p.radius[a] + p.radius[b];
+            if dist2 >= rsum * rsum || dist2 == 0.0 {
+                q.fs = DVec3::ZERO;
+                continue;
+            }
+            expect_touch += 1;
+            let g = pair_geometry(
+                p.pos[a],
+                p.pos[b],
+                d,
+                dist2.sqrt(),
+                p.radius[a],
+                p.radius[b],
+                p.vel[a],
+                p.vel[b],
+                p.omega[a],
+                p.omega[b],
+            );
+            let lp = LinearParams {
+                kn: series(p.kn[a], p.kn[b]),
+                ks: series(p.ks[a], p.ks[b]),
+                mu: p.friction[a].min(p.friction[b]),
+                cn: 0.0,
+                cs: 0.0,
+            };
+            let f = linear_force(&mut q.fs, &g, &lp, dt);
+            *o = PairOut {
+                f,
+                ta: (g.point - p.pos[a]).cross(-f),
+                tb: (g.point - p.pos[b]).cross(f),
+            };
+        }
+        assert!(expect_touch > 50, "too few contacts: {expect_touch}");
+        let check = |got: &[Pair], got_out: &[PairOut], what: &str| {
+            for k in 0..got.len() {
+                let same = |x: DVec3, y: DVec3| {
+                    x.to_array().map(f64::to_bits) == y.to_array().map(f64::to_bits)
+                };
+                assert!(same(got[k].fs, expect[k].fs), "{what}: fs of pair {k}");
+                assert!(same(got_out[k].f, expect_out[k].f), "{what}: f of pair {k}");
+                assert!(
+                    same(got_out[k].ta, expect_out[k].ta),
+                    "{what}: ta of pair {k}"
+                );
+                assert!(
+                    same(got_out[k].tb, expect_out[k].tb),
+                    "{what}: tb of pair {k}"
+                );
+            }
+        };
+        let mut got = pairs.clone();
+        let mut got_out = vec![PairOut::default(); pairs.len()];
+        assert_eq!(linear_blocks(&p, &mut got, &mut got_out, dt), expect_touch);
+        check(&got, &got_out, "dispatched");
+        let mut got = pairs.clone();
+        let mut got_out = vec![PairOut::default(); pairs.len()];
+        assert_eq!(blocks(&p, &mut got, &mut got_out, dt), expect_touch);
+        check(&got, &got_out, "baseline");
+    }
+}
