@@ -604,12 +604,21 @@ impl Simulation {
             let j = self.rng.gen_range(i..cands.len());
             cands.swap(i, j);
         }
-        for &(a, b) in &cands[..k] {
-            let lambda = if lmax > lmin {
-                self.rng.gen_range(lmin..lmax)
-            } else {
-                lmin
-            };
+        let mut chosen: Vec<(u32, u32, f64)> = cands[..k]
+            .iter()
+            .map(|&(a, b)| {
+                let lambda = if lmax > lmin {
+                    self.rng.gen_range(lmin..lmax)
+                } else {
+                    lmin
+                };
+                (a, b, lambda)
+            })
+            .collect();
+        // Install in ball-index order, so the bond pass walks memory in order (a random
+        // order made it 2× slower). Each bond and its multiplier are as drawn.
+        chosen.sort_unstable_by_key(|&(a, b, _)| (a.min(b), a.max(b)));
+        for (a, b, lambda) in chosen {
             self.install_bond(a as usize, b as usize, lambda, mat)?;
         }
         Ok(k)

@@ -42,9 +42,12 @@ impl GrowParams {
             r_min: 0.4e-3,
             r_max: 1.3e-3,
             seed,
-            stages: 10,
-            steps_per_stage: 300,
-            settle_steps: 1500,
+            // 1,500 steps in all (it was 4,500), in small growth increments (2.5 %) so that
+            // the new overlaps stay gentle: a dense, settled benchmark packing, three times
+            // cheaper, so that a million balls take minutes (issue 7's scaling curve).
+            stages: 20,
+            steps_per_stage: 45,
+            settle_steps: 600,
         }
     }
 
