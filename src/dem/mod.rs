@@ -6,10 +6,28 @@
 //! stages follow PFC's cycle (paper §2.1). Results are bitwise identical for any number of
 //! threads: per-pair forces are computed in parallel and then summed per ball in ascending
 //! order of the partner's id.
+//!
+//! ## Performance (issue 7)
+//!
+//! What makes the step fast, without changing what it computes:
+//! - **Vectorised contact kernel** ([`kernel`]): the linear contact law runs on blocks of
+//!   8 pairs in vector registers (AVX-512 or AVX2, picked at run time), reading the balls'
+//!   data with gathers. The lanes do the scalar path's operations in the same order, so the
+//!   results are bitwise those of the scalar code (unit test, golden file unchanged).
+//! - **Half Verlet list with stored per-pair forces**, summed per ball in partner-id order
+//!   (deterministic, layout-independent); the gather and the damping are branch-free, since
+//!   the side of a pair and the sign of a velocity are unpredictable.
+//! - **Neighbour rebuild in one pass** over the cell list into reused per-block buffers,
+//!   history merged in parallel, incidence lists sorted in place without allocation.
+//! - **Memory order**: `reorder_spatially` (Morton order) before stepping, and bonds
+//!   installed by `bond_random_contacts` in ball-index order (a random bond order halved the
+//!   speed of the bond pass).
+//! - Every stage is a parallel pass over contiguous data; stage timers cost two clock reads
+//!   per stage and step ([`StageTimes`]).
 
 pub mod bond;
 pub mod contact;
-mod kernel;
+pub mod kernel;
 pub mod neighbours;
 pub mod params;
 pub mod particles;
