@@ -18,8 +18,7 @@ use crate::flow::{
     PorosityRateSource, PressureField, SeepageScale,
 };
 use crate::measure::{
-    sphere_radius_for_block, MeasureOptions, MeasureSet, MeasureSphere, ParticleView,
-    SphereSizing,
+    sphere_radius_for_block, MeasureOptions, MeasureSet, MeasureSphere, ParticleView, SphereSizing,
 };
 use crate::specimen::{Shape, Specimen};
 
@@ -198,9 +197,12 @@ impl Coupled {
         mut params: CouplingParams,
         schedule: Vec<LoadStep>,
     ) -> Result<Self, CouplingError> {
-        let hole = spec
-            .hole_radius
-            .ok_or_else(|| invalid("specimen", "drill the borehole before the flow starts".into()))?;
+        let hole = spec.hole_radius.ok_or_else(|| {
+            invalid(
+                "specimen",
+                "drill the borehole before the flow starts".into(),
+            )
+        })?;
         if schedule.is_empty() {
             return Err(invalid("schedule", "needs at least one load step".into()));
         }
@@ -211,7 +213,7 @@ impl Coupled {
                     format!("must be a positive time in s, got {}", s.max_time),
                 ));
             }
-            if !(s.p0 >= 0.0) || s.sigma.iter().any(|v| !(*v >= 0.0)) {
+            if s.p0.is_nan() || s.p0 < 0.0 || s.sigma.iter().any(|v| v.is_nan() || *v < 0.0) {
                 return Err(invalid(
                     &format!("schedule[{k}]"),
                     "stresses and P0 must be >= 0".into(),
@@ -219,7 +221,10 @@ impl Coupled {
             }
         }
         for (f, v) in [
-            ("flow.dem_steps_per_iteration", params.dem_steps_per_iteration),
+            (
+                "flow.dem_steps_per_iteration",
+                params.dem_steps_per_iteration,
+            ),
             ("flow.seepage_interval", params.seepage_interval),
             ("flow.strain_interval", params.strain_interval),
             ("flow.production_interval", params.production_interval),
@@ -252,7 +257,15 @@ impl Coupled {
         let field = PressureField::uniform(&grid, 0.0, params.flow.p_inner, 0.0);
         let spheres = block_spheres(&grid, params.sphere_sizing);
         let nb = grid.n_blocks();
-        let mut origin = vec![[f64::NAN; 3]; spec.sim.particles.id.iter().max().map_or(0, |&m| m as usize + 1)];
+        let mut origin = vec![
+            [f64::NAN; 3];
+            spec.sim
+                .particles
+                .id
+                .iter()
+                .max()
+                .map_or(0, |&m| m as usize + 1)
+        ];
         for (i, &id) in spec.sim.particles.id.iter().enumerate() {
             origin[id as usize] = spec.sim.particles.pos[i].to_array();
         }
@@ -318,7 +331,9 @@ impl Coupled {
     /// The checkpointable state, with the grid's current arrays.
     pub fn snapshot(&mut self) -> &CouplingState {
         self.state.nodal_pressure.clone_from(&self.field.nodal);
-        self.state.block_permeability.clone_from(&self.grid.permeability);
+        self.state
+            .block_permeability
+            .clone_from(&self.grid.permeability);
         self.state.block_porosity.clone_from(&self.grid.porosity);
         &self.state
     }
@@ -501,9 +516,15 @@ impl Coupled {
                 self.state.produced_mass += m;
             }
         }
-        for b in 0..nb {
-            self.state.eps_v[b] += eps[b];
-            self.state.blocks[b].eps_v_rate = eps[b] / dt_f;
+        for ((acc, blk), e) in self
+            .state
+            .eps_v
+            .iter_mut()
+            .zip(&mut self.state.blocks)
+            .zip(&eps)
+        {
+            *acc += e;
+            blk.eps_v_rate = e / dt_f;
         }
 
         // Record.
