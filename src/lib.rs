@@ -17,5 +17,6 @@ pub mod flow;
 pub mod fsutil;
 pub mod measure;
 pub mod output;
+pub mod scenario;
 pub mod specimen;
 pub mod units;

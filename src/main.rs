@@ -13,6 +13,16 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// Run a scenario file or a built-in preset (the README's main job: --preset demo).
+    Run(cli::run::RunArgs),
+    /// Continue a run from its last checkpoint.
+    Resume(cli::run::ResumeArgs),
+    /// Validate a scenario file without running it.
+    Check(cli::run::CheckArgs),
+    /// List the built-in presets or print one as TOML.
+    Preset(cli::run::PresetArgs),
+    /// Re-draw every figure of a run folder from its data.
+    Plot(cli::run::PlotArgs),
     /// Time DEM stepping on a dense packing (linear and bonded cases).
     Bench(cli::bench::BenchArgs),
     /// Analytical solutions: Risnes et al. (1982) borehole with flow, Kirsch.
@@ -23,6 +33,11 @@ enum Command {
 fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Run(a) => cli::run::run(a),
+        Command::Resume(a) => cli::run::resume(a),
+        Command::Check(a) => cli::run::check(a),
+        Command::Preset(a) => cli::run::preset_cmd(a),
+        Command::Plot(a) => cli::run::plot(a),
         Command::Bench(a) => cli::bench::run(a),
         Command::Analytical(a) => cli::analytical::run(a),
     };

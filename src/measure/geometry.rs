@@ -34,6 +34,7 @@ pub fn sphere_intersection_volume(r1: f64, r2: f64, d: f64) -> f64 {
 /// How to size the measurement sphere of a cylindrical flow block (spec §5 "Size of the
 /// spheres", \[AMBIG\]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum SphereSizing {
     /// \[CHOICE, default\] R_m = ½ · diagonal of the local block box (Δr, r_c Δθ, Δz): the
     /// sphere circumscribes the block.

@@ -17,7 +17,7 @@ pub use bonding::{bond, BondingParams};
 pub use compact::{cycle_to_equilibrium, load, EquilibriumCriterion, EquilibriumOutcome, Loading};
 pub use drill::{drill, DrillParams, DrillReport};
 pub use file::SPECIMEN_FORMAT_VERSION;
-pub use generate::{generate, GenerationParams, ShapeParams};
+pub use generate::{generate, GenerationParams, ShapeParams, REACHABLE_POROSITY};
 
 use glam::DVec2;
 use serde::{Deserialize, Serialize};

@@ -1,0 +1,175 @@
+//! `sanding run`, `resume`, `check`, `preset`, `plot` (issue 8, issue 9).
+use std::path::PathBuf;
+
+use anyhow::{bail, Context};
+use clap::{Args, Subcommand};
+use sanding::scenario::presets::{preset, PRESETS};
+use sanding::scenario::run::{self, RunOptions};
+use sanding::scenario::Scenario;
+
+/// Run a scenario file or a built-in preset.
+///
+/// Writes into DIR: scenario.toml (resolved, defaults filled in), specimen.log, series.csv,
+/// blocks.csv, rings.csv, breaks.csv, produced.csv, breakout.csv, summary.json, vtk/*.pvd
+/// for ParaView, figures/*.png|svg and checkpoint.bin. Every file is written atomically.
+/// Ctrl-C checkpoints and stops; `sanding resume DIR` continues bit-identically.
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    /// Scenario file (TOML).
+    scenario: Option<PathBuf>,
+    /// A built-in preset instead of a file (see `sanding preset list`).
+    #[arg(long, conflicts_with = "scenario")]
+    preset: Option<String>,
+    /// Output folder; it must not hold a previous run. Default: runs/NAME.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Worker threads (default: all cores). Results do not depend on it.
+    #[arg(long)]
+    threads: Option<usize>,
+    /// No progress output.
+    #[arg(long)]
+    quiet: bool,
+    /// Stop with a checkpoint after this many flow iterations (as Ctrl-C would).
+    #[arg(long, hide = true)]
+    stop_after: Option<u64>,
+}
+
+/// Continue a run from its last checkpoint.
+#[derive(Debug, Args)]
+pub struct ResumeArgs {
+    /// The run folder.
+    dir: PathBuf,
+    #[arg(long)]
+    threads: Option<usize>,
+    #[arg(long)]
+    quiet: bool,
+    #[arg(long, hide = true)]
+    stop_after: Option<u64>,
+}
+
+/// Validate a scenario file without running it.
+#[derive(Debug, Args)]
+pub struct CheckArgs {
+    scenario: PathBuf,
+}
+
+/// List the built-in presets or print one as a commented TOML file to edit.
+#[derive(Debug, Args)]
+pub struct PresetArgs {
+    #[command(subcommand)]
+    cmd: PresetCmd,
+}
+
+#[derive(Debug, Subcommand)]
+enum PresetCmd {
+    /// Names and one-line descriptions.
+    List,
+    /// Print a preset's TOML.
+    Show { name: String },
+}
+
+/// Re-draw every figure of a run folder from its written data.
+#[derive(Debug, Args)]
+pub struct PlotArgs {
+    dir: PathBuf,
+}
+
+fn pool(threads: Option<usize>) -> anyhow::Result<rayon::ThreadPool> {
+    if threads == Some(0) {
+        bail!("--threads must be at least 1");
+    }
+    Ok(rayon::ThreadPoolBuilder::new()
+        .num_threads(threads.unwrap_or(0))
+        .build()?)
+}
+
+fn load(path: &PathBuf) -> anyhow::Result<Scenario> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    Scenario::from_toml(&text)
+        .with_context(|| format!("{} is not a valid scenario", path.display()))
+}
+
+fn report(s: &run::Summary) {
+    println!(
+        "produced {:.4} g of sand ({} grains; {:.4} g before the flow), bonds broken {} tension / {} shear, {:.1} s",
+        s.produced_mass_g, s.produced_count, s.produced_mass_preflow_g, s.bonds_broken_tension, s.bonds_broken_shear, s.wall_time_s
+    );
+}
+
+pub fn run(a: RunArgs) -> anyhow::Result<()> {
+    let (scn, name) = match (&a.scenario, &a.preset) {
+        (Some(p), None) => (
+            load(p)?,
+            p.file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_default(),
+        ),
+        (None, Some(n)) => {
+            let text = preset(n).with_context(|| {
+                format!(
+                    "no preset named {n:?}; presets: {}",
+                    PRESETS.iter().map(|p| p.0).collect::<Vec<_>>().join(", ")
+                )
+            })?;
+            (Scenario::from_toml(text)?, n.clone())
+        }
+        _ => bail!("give a scenario file or --preset NAME (see `sanding preset list`)"),
+    };
+    let out = a.out.unwrap_or_else(|| PathBuf::from("runs").join(&name));
+    run::install_interrupt_handler();
+    let opts = RunOptions {
+        stop_after_iterations: a.stop_after,
+        quiet: a.quiet,
+    };
+    let s = pool(a.threads)?.install(|| run::run(&scn, &out, &opts))?;
+    report(&s);
+    Ok(())
+}
+
+pub fn resume(a: ResumeArgs) -> anyhow::Result<()> {
+    run::install_interrupt_handler();
+    let opts = RunOptions {
+        stop_after_iterations: a.stop_after,
+        quiet: a.quiet,
+    };
+    let s = pool(a.threads)?.install(|| run::resume(&a.dir, &opts))?;
+    report(&s);
+    Ok(())
+}
+
+pub fn check(a: CheckArgs) -> anyhow::Result<()> {
+    let s = load(&a.scenario)?;
+    println!(
+        "{}: valid; {} balls, about {:.2} GiB, {} load step(s)",
+        a.scenario.display(),
+        s.ball_count(),
+        s.memory_estimate() as f64 / 1073741824.0,
+        s.schedule.len()
+    );
+    Ok(())
+}
+
+pub fn preset_cmd(a: PresetArgs) -> anyhow::Result<()> {
+    match a.cmd {
+        PresetCmd::List => {
+            for (n, d, _) in PRESETS {
+                println!("{n:<24} {d}");
+            }
+        }
+        PresetCmd::Show { name } => match preset(&name) {
+            Some(t) => print!("{t}"),
+            None => bail!("no preset named {name:?}; see `sanding preset list`"),
+        },
+    }
+    Ok(())
+}
+
+pub fn plot(a: PlotArgs) -> anyhow::Result<()> {
+    let scn = load(&a.dir.join("scenario.toml"))?;
+    let files = run::figures(&scn, &a.dir)?;
+    for f in files {
+        println!("{}", f.display());
+    }
+    Ok(())
+}

@@ -1,0 +1,722 @@
+//! Scenario files (issue 8): one readable TOML file describes a whole sanding study —
+//! material, specimen, loading and drilling, flow, the schedule of load steps and outputs —
+//! with units in the key names (`_mm`, `_mpa`, `_gpa`, `_darcy`, `_cp`). Every field has a
+//! default: the paper's value where it gives one, the spec's choice where it does not.
+//! Built-in presets cover every case of the paper (spec §8.1).
+
+pub mod presets;
+pub mod run;
+
+use serde::{Deserialize, Serialize};
+
+use crate::coupling::{CouplingParams, LoadStep, ProductionRule, SteadyParams};
+use crate::dem::{BallMaterial, BondMaterial, DemParams, Stiffness};
+use crate::flow::{
+    FlowParams, PermeabilityParams, PorosityRateSource, RadialSpacing, SeepageScale,
+};
+use crate::measure::SphereSizing;
+use crate::specimen::{
+    BondingParams, DrillParams, EquilibriumCriterion, GenerationParams, Loading, ShapeParams,
+};
+use crate::units::{CENTIPOISE, DARCY, GPA, MM, MPA};
+
+/// A scenario error: names the key and what is allowed.
+#[derive(Debug, thiserror::Error)]
+pub enum ScenarioError {
+    #[error("{0}")]
+    Parse(String),
+    #[error("{key}: {message}")]
+    Invalid { key: String, message: String },
+}
+
+fn bad(key: &str, message: impl Into<String>) -> ScenarioError {
+    ScenarioError::Invalid {
+        key: key.into(),
+        message: message.into(),
+    }
+}
+
+/// `[run]`: identification and randomness.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RunSection {
+    /// Name used in titles and the summary.
+    pub name: String,
+    /// Seed of everything random (generation, bonding).
+    pub seed: u64,
+    /// Free text.
+    pub description: String,
+}
+
+impl Default for RunSection {
+    fn default() -> Self {
+        Self {
+            name: "scenario".into(),
+            seed: 1,
+            description: String::new(),
+        }
+    }
+}
+
+/// `[material]`: Table 2 micro-properties and damping (spec §0–§2).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MaterialSection {
+    pub density_kg_m3: f64,
+    /// Ball contact modulus E_c (PFC 4: kn = 4 R E_c).
+    pub contact_modulus_gpa: f64,
+    /// ks/kn.
+    pub stiffness_ratio: f64,
+    /// Ball friction coefficient μ.
+    pub friction: f64,
+    /// Parallel-bond modulus Ē_c.
+    pub bond_modulus_gpa: f64,
+    pub bond_stiffness_ratio: f64,
+    pub bond_tensile_strength_mpa: f64,
+    pub bond_shear_strength_mpa: f64,
+    /// Fraction of contacts bonded (Table 2's "degree of bonding", spec §2.5).
+    pub bond_fraction: f64,
+    /// Bond radius multiplier λ̄ ~ U(min, max) (paper: U(0, 1); spec: min 1e-3).
+    pub radius_multiplier_min: f64,
+    pub radius_multiplier_max: f64,
+    /// PFC local damping α (spec §1.4).
+    pub local_damping: f64,
+    /// Safety factor on the critical time step (spec §3).
+    pub timestep_safety: f64,
+}
+
+impl Default for MaterialSection {
+    fn default() -> Self {
+        Self {
+            density_kg_m3: 2650.0,
+            contact_modulus_gpa: 7.0,
+            stiffness_ratio: 0.2,
+            friction: 1.5,
+            bond_modulus_gpa: 20.0,
+            bond_stiffness_ratio: 0.2,
+            bond_tensile_strength_mpa: 400.0,
+            bond_shear_strength_mpa: 900.0,
+            bond_fraction: 0.3,
+            radius_multiplier_min: 1e-3,
+            radius_multiplier_max: 1.0,
+            local_damping: 0.7,
+            timestep_safety: 0.8,
+        }
+    }
+}
+
+/// Specimen shape.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ShapeKind {
+    Box,
+    Cylinder,
+}
+
+/// `[specimen]`: geometry, radius distribution, porosity, seating (spec §4.1).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SpecimenSection {
+    pub shape: ShapeKind,
+    /// Box size (paper's block: 120 × 120 × 15 mm).
+    pub size_x_mm: f64,
+    pub size_y_mm: f64,
+    pub size_z_mm: f64,
+    /// Cylinder radius and height (paper's TWC: 80 mm, 15 mm).
+    pub radius_mm: f64,
+    pub height_mm: f64,
+    /// Ball radii, uniform in [r_min, r_max] (Table 2: 0.4–1.3 mm).
+    pub r_min_mm: f64,
+    pub r_max_mm: f64,
+    /// Target interior porosity (spec §4.1: 0.36).
+    pub porosity: f64,
+    pub seat_stress_mpa: f64,
+    /// Friction during growth; omit to find it from the target porosity.
+    pub generation_friction: Option<f64>,
+    /// Steps per growth stage and number of stages.
+    pub growth_stages: usize,
+    pub steps_per_stage: u64,
+    /// Load a saved specimen (`.specimen`) instead of generating, bonding, loading, drilling.
+    pub load_from: Option<String>,
+    /// Install the bonds after loading to the target stress instead of before (spec §4.1).
+    pub bond_at_target_stress: bool,
+}
+
+impl Default for SpecimenSection {
+    fn default() -> Self {
+        Self {
+            shape: ShapeKind::Box,
+            size_x_mm: 120.0,
+            size_y_mm: 120.0,
+            size_z_mm: 15.0,
+            radius_mm: 80.0,
+            height_mm: 15.0,
+            r_min_mm: 0.4,
+            r_max_mm: 1.3,
+            porosity: 0.36,
+            seat_stress_mpa: 1.0,
+            generation_friction: None,
+            growth_stages: 10,
+            steps_per_stage: 200,
+            load_from: None,
+            bond_at_target_stress: false,
+        }
+    }
+}
+
+/// `[loading]`: in-situ stresses, drilling and the quasi-static criterion (spec §4.2–§4.4).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LoadingSection {
+    /// Box: effective stress on the x walls (σH), y walls (σh) and z walls (σv).
+    pub sigma_x_mpa: f64,
+    pub sigma_y_mpa: f64,
+    pub sigma_z_mpa: f64,
+    /// Box: after compaction the z walls are `fixed` (plane strain) or stay on `servo`.
+    pub vertical: VerticalBc,
+    /// Cylinder: radial stress on the outer wall; platens fixed (paper) or on servo at σz.
+    pub sigma_r_mpa: f64,
+    pub platens: VerticalBc,
+    /// Largest wall speed of the servo (m/s).
+    pub servo_speed_m_s: f64,
+    /// Equilibrium criterion: mean unbalanced / mean contact force (paper: 1 %).
+    pub equilibrium_ratio: f64,
+    pub stress_tolerance: f64,
+    pub max_steps: u64,
+    /// Borehole radius (paper: 8 mm); 0 = no hole.
+    pub hole_radius_mm: f64,
+    pub drill_stages: usize,
+    pub drill_steps_per_stage: u64,
+    /// DEM steps with production checks after drilling and before the flow starts.
+    pub preflow_steps: u64,
+}
+
+/// Boundary condition of the walls normal to the hole axis.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum VerticalBc {
+    Fixed,
+    Servo,
+}
+
+impl Default for LoadingSection {
+    fn default() -> Self {
+        Self {
+            sigma_x_mpa: 60.0,
+            sigma_y_mpa: 60.0,
+            sigma_z_mpa: 60.0,
+            vertical: VerticalBc::Fixed,
+            sigma_r_mpa: 60.0,
+            platens: VerticalBc::Fixed,
+            servo_speed_m_s: 0.5,
+            equilibrium_ratio: 0.01,
+            stress_tolerance: 0.02,
+            max_steps: 200_000,
+            hole_radius_mm: 8.0,
+            drill_stages: 10,
+            drill_steps_per_stage: 2000,
+            preflow_steps: 2000,
+        }
+    }
+}
+
+/// `[flow]`: grid, fluid, coupling switches (spec §6).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FlowSection {
+    /// Run the coupled flow stage at all (false: a dry run that stops after drilling and the
+    /// pre-flow stage, like the TWC verification without flow).
+    pub enabled: bool,
+    pub nr: usize,
+    pub ntheta: usize,
+    pub nz: usize,
+    /// Outer flow radius (box: 60 mm [spec §8.2]; TWC: 80 mm).
+    pub outer_radius_mm: f64,
+    pub spacing: RadialSpacing,
+    pub permeability_darcy: f64,
+    pub viscosity_cp: f64,
+    pub compressibility_1_pa: f64,
+    pub p_inner_mpa: f64,
+    pub dem_steps_per_iteration: u64,
+    pub seepage_interval: u64,
+    pub porosity_rate_source: PorosityRateSource,
+    pub seepage_scale: SeepageScale,
+    pub production_rule: ProductionRule,
+    /// Sanded-zone permeability (paper: 100 D).
+    pub k_sanded_darcy: f64,
+    /// Fully-sanded threshold on the measured porosity (paper: 0.85).
+    pub sanded_porosity_threshold: f64,
+    pub sanded_assigned_porosity: f64,
+    pub sphere_sizing: SphereSizing,
+    pub steady_iterations: u32,
+    pub steady_tolerance: f64,
+    pub steady_mass_tolerance: f64,
+}
+
+impl Default for FlowSection {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            nr: 9,
+            ntheta: 18,
+            nz: 2,
+            outer_radius_mm: 60.0,
+            spacing: RadialSpacing::Geometric,
+            permeability_darcy: 0.5,
+            viscosity_cp: 1.0,
+            compressibility_1_pa: 4.5e-10,
+            p_inner_mpa: 0.0,
+            dem_steps_per_iteration: 10_000,
+            seepage_interval: 1,
+            porosity_rate_source: PorosityRateSource::DeformationOnly,
+            seepage_scale: SeepageScale::Paper,
+            production_rule: ProductionRule::Default,
+            k_sanded_darcy: 100.0,
+            sanded_porosity_threshold: 0.85,
+            sanded_assigned_porosity: 0.95,
+            sphere_sizing: SphereSizing::Circumscribing,
+            steady_iterations: 3,
+            steady_tolerance: 0.05,
+            steady_mass_tolerance: 1e-3,
+        }
+    }
+}
+
+/// One `[[schedule]]` entry: a load step.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScheduleStep {
+    /// Box: effective stress on the x walls (σH); cylinder: radial stress. Default: loading.
+    #[serde(default)]
+    pub sigma_h_max_mpa: Option<f64>,
+    /// Box: effective stress on the y walls (σh). Default: loading.
+    #[serde(default)]
+    pub sigma_h_min_mpa: Option<f64>,
+    /// Outer boundary pore pressure P0 (required).
+    pub p0_mpa: f64,
+    /// Longest simulated time of this step (required, > 0).
+    pub max_time_s: f64,
+    /// Fewest iterations before a steady state may end the step.
+    #[serde(default = "one")]
+    pub min_iterations: u32,
+}
+
+fn one() -> u32 {
+    1
+}
+
+/// `[output]`: what is written and how often.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct OutputSection {
+    /// VTK frames every this many flow iterations (0: only the last).
+    pub vtk_every: u64,
+    /// Checkpoint every this many flow iterations (also on Ctrl-C and at the end).
+    pub checkpoint_every: u64,
+    /// Radial spacing of the rings of measurement spheres (≤ 1 mm).
+    pub ring_spacing_mm: f64,
+    /// Radius of the ring spheres.
+    pub ring_sphere_radius_mm: f64,
+    /// Figures at the end of the run.
+    pub figures: bool,
+}
+
+impl Default for OutputSection {
+    fn default() -> Self {
+        Self {
+            vtk_every: 5,
+            checkpoint_every: 5,
+            ring_spacing_mm: 1.0,
+            ring_sphere_radius_mm: 2.0,
+            figures: true,
+        }
+    }
+}
+
+/// A whole scenario.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    #[serde(default)]
+    pub run: RunSection,
+    #[serde(default)]
+    pub material: MaterialSection,
+    #[serde(default)]
+    pub specimen: SpecimenSection,
+    #[serde(default)]
+    pub loading: LoadingSection,
+    #[serde(default)]
+    pub flow: FlowSection,
+    #[serde(default)]
+    pub schedule: Vec<ScheduleStep>,
+    #[serde(default)]
+    pub output: OutputSection,
+}
+
+impl Scenario {
+    /// Parses and validates a scenario; errors name the key.
+    pub fn from_toml(text: &str) -> Result<Self, ScenarioError> {
+        let s: Scenario = toml::from_str(text).map_err(|e| ScenarioError::Parse(e.to_string()))?;
+        s.validate()?;
+        Ok(s)
+    }
+
+    /// The full resolved scenario, defaults filled in.
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(self).expect("a scenario always serialises")
+    }
+
+    /// Checks every value's range and the consistency of the geometry.
+    pub fn validate(&self) -> Result<(), ScenarioError> {
+        let pos = |k: &str, v: f64| -> Result<(), ScenarioError> {
+            if v > 0.0 && v.is_finite() {
+                Ok(())
+            } else {
+                Err(bad(k, format!("must be > 0, got {v}")))
+            }
+        };
+        let nonneg = |k: &str, v: f64| -> Result<(), ScenarioError> {
+            if v >= 0.0 && v.is_finite() {
+                Ok(())
+            } else {
+                Err(bad(k, format!("must be >= 0, got {v}")))
+            }
+        };
+        let range = |k: &str, v: f64, lo: f64, hi: f64| -> Result<(), ScenarioError> {
+            if (lo..=hi).contains(&v) {
+                Ok(())
+            } else {
+                Err(bad(k, format!("must be in [{lo}, {hi}], got {v}")))
+            }
+        };
+        let m = &self.material;
+        pos("material.density_kg_m3", m.density_kg_m3)?;
+        pos("material.contact_modulus_gpa", m.contact_modulus_gpa)?;
+        nonneg("material.stiffness_ratio", m.stiffness_ratio)?;
+        nonneg("material.friction", m.friction)?;
+        pos("material.bond_modulus_gpa", m.bond_modulus_gpa)?;
+        nonneg("material.bond_stiffness_ratio", m.bond_stiffness_ratio)?;
+        pos(
+            "material.bond_tensile_strength_mpa",
+            m.bond_tensile_strength_mpa,
+        )?;
+        pos(
+            "material.bond_shear_strength_mpa",
+            m.bond_shear_strength_mpa,
+        )?;
+        range("material.bond_fraction", m.bond_fraction, 0.0, 1.0)?;
+        range(
+            "material.radius_multiplier_min",
+            m.radius_multiplier_min,
+            1e-6,
+            1.0,
+        )?;
+        range(
+            "material.radius_multiplier_max",
+            m.radius_multiplier_max,
+            m.radius_multiplier_min,
+            1.0,
+        )?;
+        range("material.local_damping", m.local_damping, 0.0, 1.0)?;
+        range("material.timestep_safety", m.timestep_safety, 0.01, 1.0)?;
+        let sp = &self.specimen;
+        if sp.load_from.is_none() {
+            match sp.shape {
+                ShapeKind::Box => {
+                    pos("specimen.size_x_mm", sp.size_x_mm)?;
+                    pos("specimen.size_y_mm", sp.size_y_mm)?;
+                    pos("specimen.size_z_mm", sp.size_z_mm)?;
+                }
+                ShapeKind::Cylinder => {
+                    pos("specimen.radius_mm", sp.radius_mm)?;
+                    pos("specimen.height_mm", sp.height_mm)?;
+                }
+            }
+            pos("specimen.r_min_mm", sp.r_min_mm)?;
+            pos("specimen.r_max_mm", sp.r_max_mm)?;
+            if sp.r_max_mm < sp.r_min_mm {
+                return Err(bad(
+                    "specimen.r_max_mm",
+                    format!(
+                        "radius range is inverted: r_min_mm {} > r_max_mm {}",
+                        sp.r_min_mm, sp.r_max_mm
+                    ),
+                ));
+            }
+            let (lo, hi) = crate::specimen::REACHABLE_POROSITY;
+            range("specimen.porosity", sp.porosity, lo, hi)?;
+            pos("specimen.seat_stress_mpa", sp.seat_stress_mpa)?;
+        }
+        let l = &self.loading;
+        for (k, v) in [
+            ("loading.sigma_x_mpa", l.sigma_x_mpa),
+            ("loading.sigma_y_mpa", l.sigma_y_mpa),
+            ("loading.sigma_z_mpa", l.sigma_z_mpa),
+            ("loading.sigma_r_mpa", l.sigma_r_mpa),
+        ] {
+            pos(k, v)?;
+        }
+        pos("loading.servo_speed_m_s", l.servo_speed_m_s)?;
+        range("loading.equilibrium_ratio", l.equilibrium_ratio, 1e-6, 1.0)?;
+        nonneg("loading.hole_radius_mm", l.hole_radius_mm)?;
+        if sp.load_from.is_none() {
+            let half = match sp.shape {
+                ShapeKind::Box => 0.5 * sp.size_x_mm.min(sp.size_y_mm),
+                ShapeKind::Cylinder => sp.radius_mm,
+            };
+            if l.hole_radius_mm >= half {
+                return Err(bad(
+                    "loading.hole_radius_mm",
+                    format!(
+                        "{} mm is not smaller than the specimen's half width {half} mm",
+                        l.hole_radius_mm
+                    ),
+                ));
+            }
+        }
+        let f = &self.flow;
+        if f.enabled {
+            if l.hole_radius_mm == 0.0 {
+                return Err(bad(
+                    "loading.hole_radius_mm",
+                    "the flow needs a borehole (> 0)",
+                ));
+            }
+            pos("flow.permeability_darcy", f.permeability_darcy)?;
+            pos("flow.viscosity_cp", f.viscosity_cp)?;
+            pos("flow.compressibility_1_pa", f.compressibility_1_pa)?;
+            pos("flow.k_sanded_darcy", f.k_sanded_darcy)?;
+            if f.nr == 0 || f.nz == 0 || f.ntheta < 3 {
+                return Err(bad("flow.nr", "grid counts: nr >= 1, ntheta >= 3, nz >= 1"));
+            }
+            if f.dem_steps_per_iteration == 0 {
+                return Err(bad("flow.dem_steps_per_iteration", "must be >= 1"));
+            }
+            if f.outer_radius_mm <= l.hole_radius_mm {
+                return Err(bad(
+                    "flow.outer_radius_mm",
+                    format!(
+                        "{} mm must exceed the hole radius {} mm",
+                        f.outer_radius_mm, l.hole_radius_mm
+                    ),
+                ));
+            }
+            if sp.load_from.is_none() {
+                let fits = match sp.shape {
+                    ShapeKind::Box => 0.5 * sp.size_x_mm.min(sp.size_y_mm) * 1.5,
+                    ShapeKind::Cylinder => sp.radius_mm,
+                };
+                if f.outer_radius_mm > fits + 1e-9 {
+                    return Err(bad(
+                        "flow.outer_radius_mm",
+                        format!(
+                            "{} mm does not fit the sample (at most {fits} mm)",
+                            f.outer_radius_mm
+                        ),
+                    ));
+                }
+            }
+            if self.schedule.is_empty() {
+                return Err(bad(
+                    "schedule",
+                    "the flow needs at least one [[schedule]] step",
+                ));
+            }
+            for (k, s) in self.schedule.iter().enumerate() {
+                nonneg(&format!("schedule[{k}].p0_mpa"), s.p0_mpa)?;
+                pos(&format!("schedule[{k}].max_time_s"), s.max_time_s)?;
+                if let Some(v) = s.sigma_h_max_mpa {
+                    pos(&format!("schedule[{k}].sigma_h_max_mpa"), v)?;
+                }
+                if let Some(v) = s.sigma_h_min_mpa {
+                    pos(&format!("schedule[{k}].sigma_h_min_mpa"), v)?;
+                }
+            }
+        }
+        let o = &self.output;
+        range("output.ring_spacing_mm", o.ring_spacing_mm, 1e-3, 1.0)?;
+        pos("output.ring_sphere_radius_mm", o.ring_sphere_radius_mm)?;
+        Ok(())
+    }
+
+    /// Estimated peak memory of the run (bytes): balls, listed pairs, bonds, spheres.
+    pub fn memory_estimate(&self) -> u64 {
+        let balls = self.ball_count() as u64;
+        // Per ball: SoA fields (~250 B), ~3 listed pairs (~40 B + ~72 B out), incidence,
+        // bonds (~150 B × 0.5), checkpoint copies (×2). Measured ~1.5 kB per ball.
+        balls * 1500 * 2 + 64 * 1024 * 1024
+    }
+
+    /// Number of balls this scenario generates.
+    pub fn ball_count(&self) -> usize {
+        match &self.specimen.load_from {
+            Some(_) => 0,
+            None => self.generation().ball_count(),
+        }
+    }
+
+    pub fn ball_material(&self) -> BallMaterial {
+        let m = &self.material;
+        BallMaterial {
+            density: m.density_kg_m3,
+            stiffness: Stiffness::Pfc4 {
+                modulus: m.contact_modulus_gpa * GPA,
+                ratio: m.stiffness_ratio,
+            },
+            friction: m.friction,
+        }
+    }
+
+    pub fn dem_params(&self) -> DemParams {
+        DemParams {
+            local_damping: self.material.local_damping,
+            timestep_safety: self.material.timestep_safety,
+            ..DemParams::default()
+        }
+    }
+
+    pub fn bonding(&self) -> BondingParams {
+        let m = &self.material;
+        BondingParams {
+            fraction: m.bond_fraction,
+            multiplier_min: m.radius_multiplier_min,
+            multiplier_max: m.radius_multiplier_max,
+            material: BondMaterial {
+                modulus: m.bond_modulus_gpa * GPA,
+                stiffness_ratio: m.bond_stiffness_ratio,
+                tensile_strength: m.bond_tensile_strength_mpa * MPA,
+                shear_strength: m.bond_shear_strength_mpa * MPA,
+            },
+            ..BondingParams::default()
+        }
+    }
+
+    pub fn criterion(&self) -> EquilibriumCriterion {
+        EquilibriumCriterion {
+            ratio: self.loading.equilibrium_ratio,
+            stress_tolerance: self.loading.stress_tolerance,
+            max_steps: self.loading.max_steps,
+            ..EquilibriumCriterion::default()
+        }
+    }
+
+    pub fn generation(&self) -> GenerationParams {
+        let sp = &self.specimen;
+        GenerationParams {
+            shape: match sp.shape {
+                ShapeKind::Box => ShapeParams::Box {
+                    x: sp.size_x_mm * MM,
+                    y: sp.size_y_mm * MM,
+                    z: sp.size_z_mm * MM,
+                },
+                ShapeKind::Cylinder => ShapeParams::Cylinder {
+                    radius: sp.radius_mm * MM,
+                    height: sp.height_mm * MM,
+                },
+            },
+            r_min: sp.r_min_mm * MM,
+            r_max: sp.r_max_mm * MM,
+            porosity: sp.porosity,
+            seed: self.run.seed,
+            seat_stress: sp.seat_stress_mpa * MPA,
+            generation_friction: sp.generation_friction,
+            growth_stages: sp.growth_stages,
+            steps_per_stage: sp.steps_per_stage,
+            servo_speed: self.loading.servo_speed_m_s,
+            criterion: EquilibriumCriterion {
+                max_steps: self.loading.max_steps.min(50_000),
+                ..self.criterion()
+            },
+            material: self.ball_material(),
+            params: self.dem_params(),
+            ..GenerationParams::default()
+        }
+    }
+
+    pub fn loading(&self) -> Loading {
+        let l = &self.loading;
+        match self.specimen.shape {
+            ShapeKind::Box => Loading::Box {
+                sigma: [
+                    l.sigma_x_mpa * MPA,
+                    l.sigma_y_mpa * MPA,
+                    l.sigma_z_mpa * MPA,
+                ],
+                vertical_fixed: l.vertical == VerticalBc::Fixed,
+            },
+            ShapeKind::Cylinder => Loading::Cylinder {
+                radial: l.sigma_r_mpa * MPA,
+                axial: match l.platens {
+                    VerticalBc::Fixed => None,
+                    VerticalBc::Servo => Some(l.sigma_z_mpa * MPA),
+                },
+            },
+        }
+    }
+
+    pub fn drilling(&self) -> DrillParams {
+        DrillParams {
+            radius: self.loading.hole_radius_mm * MM,
+            stages: self.loading.drill_stages,
+            steps_per_stage: self.loading.drill_steps_per_stage,
+            criterion: self.criterion(),
+        }
+    }
+
+    pub fn coupling(&self) -> CouplingParams {
+        let f = &self.flow;
+        CouplingParams {
+            flow: FlowParams {
+                nr: f.nr,
+                ntheta: f.ntheta,
+                nz: f.nz,
+                r_outer: f.outer_radius_mm * MM,
+                spacing: f.spacing,
+                permeability: f.permeability_darcy * DARCY,
+                porosity: self.specimen.porosity,
+                viscosity: f.viscosity_cp * CENTIPOISE,
+                compressibility: f.compressibility_1_pa,
+                p_inner: f.p_inner_mpa * MPA,
+                porosity_rate_source: f.porosity_rate_source,
+                ..FlowParams::default()
+            },
+            dem_steps_per_iteration: f.dem_steps_per_iteration,
+            seepage_interval: f.seepage_interval,
+            production_rule: f.production_rule,
+            seepage_scale: f.seepage_scale,
+            permeability: PermeabilityParams {
+                threshold: f.sanded_porosity_threshold,
+                k_max: f.k_sanded_darcy * DARCY,
+                assigned_porosity: f.sanded_assigned_porosity,
+                ..PermeabilityParams::default()
+            },
+            sphere_sizing: f.sphere_sizing,
+            steady: SteadyParams {
+                iterations: f.steady_iterations,
+                tolerance: f.steady_tolerance,
+                mass_tolerance: f.steady_mass_tolerance,
+            },
+            ..CouplingParams::default()
+        }
+    }
+
+    pub fn schedule(&self) -> Vec<LoadStep> {
+        let l = &self.loading;
+        let (hmax, hmin) = match self.specimen.shape {
+            ShapeKind::Box => (l.sigma_x_mpa, l.sigma_y_mpa),
+            ShapeKind::Cylinder => (l.sigma_r_mpa, l.sigma_r_mpa),
+        };
+        self.schedule
+            .iter()
+            .map(|s| LoadStep {
+                sigma: [
+                    s.sigma_h_max_mpa.unwrap_or(hmax) * MPA,
+                    s.sigma_h_min_mpa.unwrap_or(hmin) * MPA,
+                ],
+                p0: s.p0_mpa * MPA,
+                max_time: s.max_time_s,
+                min_iterations: s.min_iterations,
+            })
+            .collect()
+    }
+}

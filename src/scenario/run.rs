@@ -1,0 +1,917 @@
+//! The run driver behind `sanding run` and `sanding resume` (issue 8): prepares the
+//! specimen, runs the coupled stage, writes every output atomically after each flow
+//! iteration, checkpoints at an interval and on Ctrl-C, and resumes bit-identically.
+
+use std::fmt::Write as _;
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+use glam::{DVec2, DVec3};
+use serde::{Deserialize, Serialize};
+
+use super::{Scenario, ScenarioError, ShapeKind};
+use crate::coupling::{Coupled, CouplingState};
+use crate::dem::BreakMode;
+use crate::fsutil::write_atomic;
+use crate::measure::{
+    cylindrical_components, MeasureOptions, MeasureSet, MeasureSphere, ParticleView,
+};
+use crate::output::breakout::{compute, BreakoutRow, HoleFrame, MetricsInput, OnsetCriterion};
+use crate::output::plot::{draw_all, RunFigures};
+use crate::output::vtk::VtkSeries;
+use crate::output::{BallsFrame, BondsFrame, BreakPoint, GridFrame, RingProfile, SeriesRow};
+use crate::specimen::{self, Specimen};
+
+/// Errors of a run; each says what to do.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    #[error(transparent)]
+    Scenario(#[from] ScenarioError),
+    #[error(transparent)]
+    Dem(#[from] crate::dem::DemError),
+    #[error(transparent)]
+    Coupling(#[from] crate::coupling::CouplingError),
+    #[error(transparent)]
+    Output(#[from] crate::output::OutputError),
+    #[error("{0}")]
+    Refused(String),
+    #[error("interrupted at flow iteration {iteration}; the state is saved: resume with `sanding resume {}`", dir.display())]
+    Interrupted { iteration: u64, dir: PathBuf },
+    #[error("{path}: {source}")]
+    Io {
+        path: String,
+        source: std::io::Error,
+    },
+}
+
+fn io(path: &Path) -> impl Fn(std::io::Error) -> RunError + '_ {
+    move |source| RunError::Io {
+        path: path.display().to_string(),
+        source,
+    }
+}
+
+/// How to run.
+#[derive(Clone, Debug, Default)]
+pub struct RunOptions {
+    /// Stop (with a checkpoint, as on Ctrl-C) after this many flow iterations in total.
+    pub stop_after_iterations: Option<u64>,
+    /// No progress bar or log lines on the terminal.
+    pub quiet: bool,
+}
+
+static INTERRUPTED: AtomicBool = AtomicBool::new(false);
+
+/// Installs the Ctrl-C handler once: the run checkpoints at the end of the current
+/// iteration and stops.
+pub fn install_interrupt_handler() {
+    let _ = ctrlc::set_handler(|| INTERRUPTED.store(true, Ordering::SeqCst));
+}
+
+const CKPT_MAGIC: &[u8; 8] = b"SANDRUN\0";
+/// Version of the run checkpoint format.
+pub const CHECKPOINT_VERSION: u32 = 1;
+
+/// Everything needed to continue a run exactly.
+#[derive(Serialize, Deserialize)]
+struct Checkpoint {
+    specimen: Vec<u8>,
+    coupling: Option<CouplingState>,
+    extra: RunExtra,
+}
+
+/// Run-level records kept in the checkpoint so that a resumed run writes the same files.
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+struct RunExtra {
+    block_lines: Vec<String>,
+    ring_lines: Vec<String>,
+    breakout_lines: Vec<String>,
+    vtk_frames: u64,
+    wall_time: f64,
+    preparation_done: bool,
+}
+
+/// The final figures of a run (`summary.json`).
+#[derive(Clone, Debug, Serialize)]
+pub struct Summary {
+    pub name: String,
+    pub version: String,
+    pub seed: u64,
+    pub initial_mass_g: f64,
+    pub drilled_mass_g: f64,
+    pub produced_mass_g: f64,
+    pub produced_mass_preflow_g: f64,
+    pub remaining_mass_g: f64,
+    pub produced_count: u64,
+    pub bonds_broken_tension: u64,
+    pub bonds_broken_shear: u64,
+    pub bonds_broken_tension_preflow: u64,
+    pub bonds_broken_shear_preflow: u64,
+    pub flow_iterations: u64,
+    pub simulated_time_s: f64,
+    pub dt_s: f64,
+    pub damping: f64,
+    pub wall_time_s: f64,
+    pub balls: usize,
+}
+
+struct Log {
+    quiet: bool,
+    bar: Option<indicatif::ProgressBar>,
+}
+
+impl Log {
+    fn line(&self, s: &str) {
+        if self.quiet {
+            return;
+        }
+        match &self.bar {
+            Some(b) => b.println(s),
+            None => eprintln!("{s}"),
+        }
+    }
+}
+
+fn read_checkpoint(dir: &Path) -> Result<Checkpoint, RunError> {
+    let path = dir.join("checkpoint.bin");
+    let b = std::fs::read(&path).map_err(|e| {
+        RunError::Refused(format!(
+            "{}: no checkpoint to resume from ({e})",
+            path.display()
+        ))
+    })?;
+    if b.len() < 12 || &b[..8] != CKPT_MAGIC {
+        return Err(RunError::Refused(format!(
+            "{} is not a sanding checkpoint",
+            path.display()
+        )));
+    }
+    let v = u32::from_le_bytes(b[8..12].try_into().unwrap());
+    if v != CHECKPOINT_VERSION {
+        return Err(RunError::Refused(format!(
+            "{}: checkpoint version {v}, this build reads {CHECKPOINT_VERSION}",
+            path.display()
+        )));
+    }
+    postcard::from_bytes(&b[12..])
+        .map_err(|e| RunError::Refused(format!("{}: corrupt checkpoint: {e}", path.display())))
+}
+
+fn write_checkpoint(dir: &Path, c: &Checkpoint) -> Result<(), RunError> {
+    let mut b = Vec::new();
+    b.extend_from_slice(CKPT_MAGIC);
+    b.extend_from_slice(&CHECKPOINT_VERSION.to_le_bytes());
+    b.extend_from_slice(&postcard::to_allocvec(c).expect("checkpoint serialises"));
+    let path = dir.join("checkpoint.bin");
+    write_atomic(&path, &b).map_err(io(&path))
+}
+
+fn available_memory() -> Option<u64> {
+    let s = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = s.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
+}
+
+/// Runs a scenario into `out`, which must not hold a previous run.
+pub fn run(scn: &Scenario, out: &Path, opts: &RunOptions) -> Result<Summary, RunError> {
+    scn.validate()?;
+    let need = scn.memory_estimate();
+    if let Some(avail) = available_memory() {
+        if need > avail {
+            return Err(RunError::Refused(format!(
+                "this scenario needs about {:.1} GiB ({} balls) but the machine has {:.1} GiB \
+                 available; make the specimen smaller",
+                need as f64 / 1073741824.0,
+                scn.ball_count(),
+                avail as f64 / 1073741824.0
+            )));
+        }
+    }
+    if out.exists() && std::fs::read_dir(out).map_err(io(out))?.next().is_some() {
+        return Err(RunError::Refused(format!(
+            "refusing to write into {}: it is not empty (a previous run?). Use `sanding resume {}` \
+             or choose another --out",
+            out.display(),
+            out.display()
+        )));
+    }
+    std::fs::create_dir_all(out).map_err(io(out))?;
+    let sp = out.join("scenario.toml");
+    write_atomic(&sp, scn.to_toml().as_bytes()).map_err(io(&sp))?;
+    drive(scn, out, None, opts)
+}
+
+/// Continues the run in `dir` from its last checkpoint.
+pub fn resume(dir: &Path, opts: &RunOptions) -> Result<Summary, RunError> {
+    let sp = dir.join("scenario.toml");
+    let text = std::fs::read_to_string(&sp).map_err(io(&sp))?;
+    let scn = Scenario::from_toml(&text)?;
+    let ck = read_checkpoint(dir)?;
+    drive(&scn, dir, Some(ck), opts)
+}
+
+fn prepare(scn: &Scenario, log: &Log) -> Result<Specimen, RunError> {
+    if let Some(path) = &scn.specimen.load_from {
+        log.line(&format!("[specimen] loading {path}"));
+        return Ok(Specimen::load(Path::new(path))?);
+    }
+    let mut spec = specimen::generate(&scn.generation())?;
+    let crit = scn.criterion();
+    if !scn.specimen.bond_at_target_stress {
+        specimen::bond(&mut spec, &scn.bonding())?;
+    }
+    specimen::load(
+        &mut spec,
+        &scn.loading(),
+        scn.loading.servo_speed_m_s,
+        &crit,
+    )?;
+    if scn.specimen.bond_at_target_stress {
+        specimen::bond(&mut spec, &scn.bonding())?;
+    }
+    if scn.loading.hole_radius_mm > 0.0 {
+        specimen::drill(&mut spec, &scn.drilling())?;
+    }
+    Ok(spec)
+}
+
+fn drive(
+    scn: &Scenario,
+    dir: &Path,
+    ck: Option<Checkpoint>,
+    opts: &RunOptions,
+) -> Result<Summary, RunError> {
+    INTERRUPTED.store(false, Ordering::SeqCst);
+    let quiet = opts.quiet || std::env::var_os("SANDING_QUIET").is_some();
+    if quiet {
+        std::env::set_var("SANDING_QUIET", "1");
+    }
+    let mut log = Log { quiet, bar: None };
+    let t0 = Instant::now();
+    let (spec, coupling, mut extra) = match ck {
+        Some(c) => {
+            log.line(&format!("[resume] {}", dir.display()));
+            (Specimen::from_bytes(&c.specimen)?, c.coupling, c.extra)
+        }
+        None => {
+            log.line(&format!("[run] {} → {}", scn.run.name, dir.display()));
+            let spec = prepare(scn, &log)?;
+            let p = dir.join("specimen.log");
+            let mut text = String::new();
+            for r in &spec.log {
+                let _ = writeln!(
+                    text,
+                    "{}\t{}\t{:.2} s\t{}",
+                    r.stage, r.steps, r.seconds, r.detail
+                );
+            }
+            write_atomic(&p, text.as_bytes()).map_err(io(&p))?;
+            (spec, None, RunExtra::default())
+        }
+    };
+    let wall0 = extra.wall_time;
+
+    if !scn.flow.enabled {
+        // Dry run: the specimen after drilling and the pre-flow stage.
+        let mut spec = spec;
+        if !extra.preparation_done {
+            spec.sim.run(scn.loading.preflow_steps)?;
+            extra.preparation_done = true;
+        }
+        let ring = rings(&spec, scn, None, &mut extra);
+        write_common(scn, dir, &spec, None, &extra)?;
+        let summary = summary(scn, &spec, None, wall0 + t0.elapsed().as_secs_f64());
+        finish(scn, dir, &spec, None, &summary, ring.as_ref(), &log)?;
+        return Ok(summary);
+    }
+
+    let mut c = match coupling {
+        Some(state) => Coupled::restore(spec, state)?,
+        None => {
+            let mut c = Coupled::new(spec, scn.coupling(), scn.schedule())?;
+            c.run_dry(scn.loading.preflow_steps)?;
+            c
+        }
+    };
+    extra.preparation_done = true;
+    let total_time: f64 = c.state.schedule.iter().map(|s| s.max_time).sum();
+    if !quiet && std::io::stderr().is_terminal() {
+        let bar = indicatif::ProgressBar::new(1000);
+        bar.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{bar:30} {percent:>3}% {msg} [{elapsed_precise}]",
+            )
+            .expect("valid template"),
+        );
+        log.bar = Some(bar);
+    }
+    let mut vtk = VtkSeries::open(dir.join("vtk"))?;
+    let mut last_ring = None;
+    while !c.finished() {
+        let tick = Instant::now();
+        let steps0 = c.spec.sim.step;
+        c.iterate()?;
+        let rec = *c.state.records.last().unwrap();
+        let sps = (c.spec.sim.step - steps0) as f64 / tick.elapsed().as_secs_f64();
+        last_ring = rings(&c.spec, scn, Some(&c), &mut extra);
+        block_lines(&c, &mut extra);
+        breakout_line(scn, &c, last_ring.as_ref(), &mut extra);
+        let it = c.state.iteration;
+        let every = scn.output.vtk_every;
+        if (every > 0 && it % every == 0) || c.finished() {
+            write_vtk(&mut vtk, &c, &mut extra)?;
+        }
+        write_common(scn, dir, &c.spec, Some(&c), &extra)?;
+        let elapsed_flow = rec.time_s - c.state.flow_start_time;
+        let msg = format!(
+            "t {:.4} s, {:.0} steps/s, sand {:.3} g, bonds broken {} T / {} S, step {}",
+            elapsed_flow,
+            sps,
+            rec.produced_mass_g,
+            rec.bonds_broken_tension,
+            rec.bonds_broken_shear,
+            rec.load_step
+        );
+        match &log.bar {
+            Some(b) => {
+                b.set_position((1000.0 * elapsed_flow / total_time).min(1000.0) as u64);
+                b.set_message(msg);
+            }
+            None => log.line(&format!("[flow] iteration {it}: {msg}")),
+        }
+        let stop = opts.stop_after_iterations.is_some_and(|n| it >= n);
+        let interrupted = INTERRUPTED.load(Ordering::SeqCst) || stop;
+        if interrupted || it % scn.output.checkpoint_every.max(1) == 0 || c.finished() {
+            extra.wall_time = wall0 + t0.elapsed().as_secs_f64();
+            let specimen = c.spec.to_bytes();
+            let state = c.snapshot().clone();
+            write_checkpoint(
+                dir,
+                &Checkpoint {
+                    specimen,
+                    coupling: Some(state),
+                    extra: extra.clone(),
+                },
+            )?;
+        }
+        if interrupted && !c.finished() {
+            if let Some(b) = &log.bar {
+                b.abandon();
+            }
+            return Err(RunError::Interrupted {
+                iteration: it,
+                dir: dir.to_path_buf(),
+            });
+        }
+    }
+    if let Some(b) = &log.bar {
+        b.finish();
+    }
+    let summary = summary(scn, &c.spec, Some(&c), wall0 + t0.elapsed().as_secs_f64());
+    finish(
+        scn,
+        dir,
+        &c.spec,
+        Some(&c),
+        &summary,
+        last_ring.as_ref(),
+        &log,
+    )?;
+    Ok(summary)
+}
+
+fn fmt(v: f64) -> String {
+    format!("{v}")
+}
+
+fn write_csv(dir: &Path, name: &str, header: &str, lines: &[String]) -> Result<(), RunError> {
+    let mut s = String::with_capacity(64 * (lines.len() + 1));
+    s.push_str(header);
+    s.push('\n');
+    for l in lines {
+        s.push_str(l);
+        s.push('\n');
+    }
+    let p = dir.join(name);
+    write_atomic(&p, s.as_bytes()).map_err(io(&p))
+}
+
+/// series.csv, blocks.csv, rings.csv, breaks.csv, produced.csv, breakout.csv.
+fn write_common(
+    scn: &Scenario,
+    dir: &Path,
+    spec: &Specimen,
+    c: Option<&Coupled>,
+    extra: &RunExtra,
+) -> Result<(), RunError> {
+    let cyl = scn.specimen.shape == ShapeKind::Cylinder;
+    let sig = if cyl {
+        "sigma_r_mpa,sigma_z_mpa"
+    } else {
+        "sigma_x_mpa,sigma_y_mpa,sigma_z_mpa"
+    };
+    let header = format!(
+        "time_s,step,load_step,produced_mass_g,produced_count,sanding_rate_g_s,flow_rate_cm3_s,\
+         bonds_broken_tension,bonds_broken_shear,{sig},p0_mpa,mean_porosity,\
+         mean_permeability_darcy,dt_s,damping"
+    );
+    let series: Vec<String> = c
+        .map(|c| {
+            c.state
+                .records
+                .iter()
+                .map(|r| {
+                    let s = if cyl {
+                        format!("{},{}", fmt(r.sigma_mpa[0]), fmt(r.sigma_mpa[1]))
+                    } else {
+                        format!(
+                            "{},{},{}",
+                            fmt(r.sigma_mpa[0]),
+                            fmt(r.sigma_mpa[1]),
+                            fmt(r.sigma_mpa[2])
+                        )
+                    };
+                    format!(
+                        "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+                        fmt(r.time_s),
+                        r.step,
+                        r.load_step,
+                        fmt(r.produced_mass_g),
+                        r.produced_count,
+                        fmt(r.sanding_rate_g_s),
+                        fmt(r.flow_rate_cm3_s),
+                        r.bonds_broken_tension,
+                        r.bonds_broken_shear,
+                        s,
+                        fmt(r.p0_mpa),
+                        fmt(r.mean_porosity),
+                        fmt(r.mean_permeability_darcy),
+                        fmt(r.dt_s),
+                        fmt(r.damping)
+                    )
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+    write_csv(dir, "series.csv", &header, &series)?;
+    write_csv(
+        dir,
+        "blocks.csv",
+        "time_s,i,j,k,r_mm,theta_deg,z_mm,pressure_mpa,permeability_darcy,porosity,count",
+        &extra.block_lines,
+    )?;
+    write_csv(
+        dir,
+        "rings.csv",
+        "time_s,r_mm,sigma_r_mpa,sigma_theta_mpa,pressure_mpa",
+        &extra.ring_lines,
+    )?;
+    write_csv(
+        dir,
+        "breakout.csv",
+        "time_s,load_step,n_breaks,failed_zone_depth_max_mm,failed_zone_depth_mean_mm,\
+         breakout_azimuth_deg,breakout_width_deg,depth_ratio_h_H,plastic_width_mm",
+        &extra.breakout_lines,
+    )?;
+    let breaks: Vec<String> = spec
+        .sim
+        .breaks
+        .iter()
+        .map(|b| {
+            format!(
+                "{},{},{},{},{},{},{}",
+                fmt(b.time),
+                fmt(b.point.x * 1e3),
+                fmt(b.point.y * 1e3),
+                fmt(b.point.z * 1e3),
+                b.mode.as_str(),
+                b.id_a,
+                b.id_b
+            )
+        })
+        .collect();
+    write_csv(
+        dir,
+        "breaks.csv",
+        "time_s,x_mm,y_mm,z_mm,mode,id_a,id_b",
+        &breaks,
+    )?;
+    let produced: Vec<String> = c
+        .map(|c| {
+            c.state
+                .produced
+                .iter()
+                .map(|g| {
+                    format!(
+                        "{},{},{},{},{},{},{},{}",
+                        fmt(g.time),
+                        g.id,
+                        fmt(g.radius * 1e3),
+                        fmt(g.mass * 1e3),
+                        fmt(g.origin[0] * 1e3),
+                        fmt(g.origin[1] * 1e3),
+                        fmt(g.origin[2] * 1e3),
+                        g.preflow
+                    )
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+    write_csv(
+        dir,
+        "produced.csv",
+        "time_s,id,radius_mm,mass_g,origin_x_mm,origin_y_mm,origin_z_mm,preflow",
+        &produced,
+    )?;
+    Ok(())
+}
+
+/// σr and σθ from rings of measurement spheres (radial spacing ≤ 1 mm), 12 per ring,
+/// independent of the flow grid; effective stress, compression positive.
+fn rings(
+    spec: &Specimen,
+    scn: &Scenario,
+    c: Option<&Coupled>,
+    extra: &mut RunExtra,
+) -> Option<RingProfile> {
+    let hole = spec.hole_radius?;
+    let rm = scn.output.ring_sphere_radius_mm * 1e-3;
+    let dr = scn.output.ring_spacing_mm * 1e-3;
+    let outer = match spec.shape {
+        specimen::Shape::Box { size } => 0.5 * size[0].min(size[1]),
+        specimen::Shape::Cylinder { radius, .. } => radius,
+    } - rm;
+    let zc = 0.5 * spec.shape.height();
+    let mut radii = Vec::new();
+    let mut r = hole + 0.5 * dr;
+    while r <= outer {
+        radii.push(r);
+        r += dr;
+    }
+    if radii.is_empty() {
+        return None;
+    }
+    let mut spheres = Vec::with_capacity(radii.len() * 12);
+    for &r in &radii {
+        for k in 0..12 {
+            let a = k as f64 * std::f64::consts::PI / 6.0;
+            spheres.push(MeasureSphere {
+                centre: DVec3::new(spec.axis.x + r * a.cos(), spec.axis.y + r * a.sin(), zc),
+                radius: rm,
+            });
+        }
+    }
+    let set = MeasureSet::new(spheres.clone(), MeasureOptions::default());
+    let p = &spec.sim.particles;
+    let view = ParticleView {
+        pos: &p.pos,
+        vel: &p.vel,
+        radius: &p.radius,
+    };
+    let m = set.evaluate(
+        &view,
+        &spec.sim.contact_samples(),
+        &spec.sim.wall_contact_samples(),
+    );
+    let t = spec.sim.time;
+    let mut prof = RingProfile {
+        time_s: t,
+        ..Default::default()
+    };
+    for (i, &r) in radii.iter().enumerate() {
+        let (mut sr, mut st, mut n, mut pr) = (0.0, 0.0, 0, 0.0);
+        for k in 0..12 {
+            let j = i * 12 + k;
+            if let Some(sig) = m[j].stress {
+                if let Some(cs) = cylindrical_components(-sig, spheres[j].centre, spec.axis) {
+                    sr += cs.rr;
+                    st += cs.tt;
+                    n += 1;
+                }
+            }
+            if let Some(c) = c {
+                pr += c.field.pressure_at(&c.grid, spheres[j].centre);
+            }
+        }
+        if n == 0 {
+            continue;
+        }
+        let (sr, st, pr) = (sr / n as f64 / 1e6, st / n as f64 / 1e6, pr / 12.0 / 1e6);
+        prof.r_mm.push(r * 1e3);
+        prof.sigma_r_mpa.push(sr);
+        prof.sigma_theta_mpa.push(st);
+        extra.ring_lines.push(format!(
+            "{},{},{},{},{}",
+            fmt(t),
+            fmt(r * 1e3),
+            fmt(sr),
+            fmt(st),
+            fmt(pr)
+        ));
+    }
+    Some(prof)
+}
+
+fn block_lines(c: &Coupled, extra: &mut RunExtra) {
+    let g = &c.grid;
+    let t = c.spec.sim.time;
+    let counts = count_per_block(c);
+    for (b, count) in counts.iter().enumerate() {
+        let [i, j, k] = g.block_ijk(b);
+        let ctr = g.block_centre(b);
+        let (r, th, z) = g.cylindrical(ctr);
+        let nodes = g.block_nodes(b);
+        let p = nodes.iter().map(|&n| c.field.nodal[n]).sum::<f64>() / 8.0;
+        extra.block_lines.push(format!(
+            "{},{i},{j},{k},{},{},{},{},{},{},{}",
+            fmt(t),
+            fmt(r * 1e3),
+            fmt(th.to_degrees()),
+            fmt(z * 1e3),
+            fmt(p / 1e6),
+            fmt(g.permeability[b] / crate::units::DARCY),
+            fmt(g.porosity[b]),
+            count
+        ));
+    }
+}
+
+fn count_per_block(c: &Coupled) -> Vec<u32> {
+    let mut n = vec![0u32; c.grid.n_blocks()];
+    for x in &c.spec.sim.particles.pos {
+        if let Some(b) = c.grid.block_containing(*x) {
+            n[b] += 1;
+        }
+    }
+    n
+}
+
+fn hole_frame(scn: &Scenario, spec: &Specimen) -> HoleFrame {
+    let _ = scn;
+    HoleFrame::new(spec.axis.to_array(), spec.hole_radius.unwrap_or(0.0), 0.0)
+}
+
+fn breakout_metrics(
+    scn: &Scenario,
+    spec: &Specimen,
+    c: Option<&Coupled>,
+    ring: Option<&RingProfile>,
+) -> crate::output::breakout::BreakoutMetrics {
+    let t0 = spec.drill_time.unwrap_or(0.0);
+    let breaks: Vec<BreakPoint> = spec
+        .sim
+        .breaks
+        .iter()
+        .filter(|b| b.time >= t0 && b.mode != BreakMode::Removal)
+        .map(BreakPoint::from)
+        .collect();
+    let p = &spec.sim.particles;
+    let balls: Vec<(DVec3, f64)> = p
+        .pos
+        .iter()
+        .copied()
+        .zip(p.radius.iter().copied())
+        .collect();
+    let series: Vec<SeriesRow> = c
+        .map(|c| {
+            c.state
+                .records
+                .iter()
+                .map(|r| SeriesRow {
+                    time_s: r.time_s,
+                    load_step: r.load_step as u32,
+                    produced_mass_g: r.produced_mass_g,
+                    produced_count: r.produced_count,
+                    sanding_rate_g_s: r.sanding_rate_g_s,
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+    compute(&MetricsInput {
+        hole: hole_frame(scn, spec),
+        breaks: &breaks,
+        balls: &balls,
+        ring,
+        series: &series,
+        onset: OnsetCriterion::default(),
+    })
+}
+
+fn breakout_line(scn: &Scenario, c: &Coupled, ring: Option<&RingProfile>, extra: &mut RunExtra) {
+    let m = breakout_metrics(scn, &c.spec, Some(c), ring);
+    let row = BreakoutRow::new(c.spec.sim.time, c.state.load_step as u32, &m);
+    let o = |v: Option<f64>| v.map(fmt).unwrap_or_default();
+    extra.breakout_lines.push(format!(
+        "{},{},{},{},{},{},{},{},{}",
+        fmt(row.time_s),
+        row.load_step,
+        row.n_breaks,
+        fmt(m.failed_zone_depth_max_mm),
+        fmt(m.failed_zone_depth_mean_mm),
+        o(m.breakout_azimuth_deg),
+        o(m.breakout_width_deg),
+        fmt(m.depth_ratio_h_big_h),
+        o(m.plastic_width_mm),
+    ));
+}
+
+fn balls_frame(spec: &Specimen) -> BallsFrame {
+    let p = &spec.sim.particles;
+    BallsFrame {
+        id: p.id.clone(),
+        pos: p.pos.clone(),
+        radius: p.radius.clone(),
+        vel: p.vel.clone(),
+        bond_count: spec.sim.bond_counts(),
+        produced: vec![false; p.len()],
+    }
+}
+
+fn write_vtk(vtk: &mut VtkSeries, c: &Coupled, extra: &mut RunExtra) -> Result<(), RunError> {
+    let f = extra.vtk_frames;
+    let t = c.spec.sim.time;
+    let balls = balls_frame(&c.spec);
+    vtk.write_balls(f, t, &balls)?;
+    let bonds = BondsFrame {
+        pairs: c
+            .spec
+            .sim
+            .bonds
+            .iter()
+            .filter(|b| b.is_intact())
+            .map(|b| [b.a, b.b])
+            .collect(),
+    };
+    vtk.write_bonds(f, t, &balls, &bonds)?;
+    let breaks: Vec<BreakPoint> = c.spec.sim.breaks.iter().map(BreakPoint::from).collect();
+    vtk.write_breaks(f, t, &breaks)?;
+    let grid = GridFrame::from_grid(&c.grid, &c.field.nodal, &count_per_block(c))?;
+    vtk.write_grid(f, t, &grid)?;
+    extra.vtk_frames += 1;
+    Ok(())
+}
+
+fn summary(scn: &Scenario, spec: &Specimen, c: Option<&Coupled>, wall: f64) -> Summary {
+    let sim = &spec.sim;
+    let (pre, flow, count, pre_t, pre_s) = match c {
+        Some(c) => (
+            c.state.preflow.produced_mass,
+            c.state.produced_mass,
+            c.state.produced.iter().filter(|g| !g.preflow).count() as u64,
+            c.state.preflow.bonds_tension,
+            c.state.preflow.bonds_shear,
+        ),
+        None => (0.0, 0.0, 0, sim.broken[0], sim.broken[1]),
+    };
+    Summary {
+        name: scn.run.name.clone(),
+        version: env!("CARGO_PKG_VERSION").into(),
+        seed: scn.run.seed,
+        initial_mass_g: spec.initial_mass * 1e3,
+        drilled_mass_g: spec.drilled_mass * 1e3,
+        produced_mass_g: flow * 1e3,
+        produced_mass_preflow_g: pre * 1e3,
+        remaining_mass_g: spec.remaining_mass() * 1e3,
+        produced_count: count,
+        bonds_broken_tension: sim.broken[0] - pre_t,
+        bonds_broken_shear: sim.broken[1] - pre_s,
+        bonds_broken_tension_preflow: pre_t,
+        bonds_broken_shear_preflow: pre_s,
+        flow_iterations: c.map_or(0, |c| c.state.iteration),
+        simulated_time_s: sim.time,
+        dt_s: sim.dt,
+        damping: sim.params.local_damping,
+        wall_time_s: wall,
+        balls: sim.particles.len(),
+    }
+}
+
+fn finish(
+    scn: &Scenario,
+    dir: &Path,
+    spec: &Specimen,
+    c: Option<&Coupled>,
+    s: &Summary,
+    ring: Option<&RingProfile>,
+    log: &Log,
+) -> Result<(), RunError> {
+    let m = breakout_metrics(scn, spec, c, ring);
+    let mut v = serde_json::to_value(s).expect("summary serialises");
+    let mv = serde_json::to_value(&m).expect("metrics serialise");
+    if let (Some(o), Some(mo)) = (v.as_object_mut(), mv.as_object()) {
+        for (k, x) in mo {
+            o.insert(k.clone(), x.clone());
+        }
+    }
+    let p = dir.join("summary.json");
+    let text = serde_json::to_string_pretty(&v).expect("json");
+    write_atomic(&p, text.as_bytes()).map_err(io(&p))?;
+    if scn.output.figures {
+        figures(scn, dir)?;
+    }
+    log.line(&format!(
+        "[done] produced {:.4} g (pre-flow {:.4} g), bonds broken {} T / {} S, {:.1} s; outputs in {}",
+        s.produced_mass_g,
+        s.produced_mass_preflow_g,
+        s.bonds_broken_tension,
+        s.bonds_broken_shear,
+        s.wall_time_s,
+        dir.display()
+    ));
+    Ok(())
+}
+
+/// Draws every figure of a run folder from its written files (`sanding plot DIR`).
+pub fn figures(scn: &Scenario, dir: &Path) -> Result<Vec<PathBuf>, RunError> {
+    use crate::output::table::{read_csv, ring_profiles};
+    let series: Vec<SeriesRow> = read_csv(&dir.join("series.csv"))?;
+    #[derive(Deserialize)]
+    struct Br {
+        time_s: f64,
+        x_mm: f64,
+        y_mm: f64,
+        z_mm: f64,
+        mode: String,
+    }
+    let br: Vec<Br> = read_csv(&dir.join("breaks.csv"))?;
+    let hole = scn.loading.hole_radius_mm * 1e-3;
+    let axis = match scn.specimen.shape {
+        ShapeKind::Box => {
+            DVec2::new(0.5 * scn.specimen.size_x_mm, 0.5 * scn.specimen.size_y_mm) * 1e-3
+        }
+        ShapeKind::Cylinder => DVec2::ZERO,
+    };
+    let breaks: Vec<BreakPoint> = br
+        .iter()
+        .filter(|b| b.mode != "removal")
+        .map(|b| BreakPoint {
+            time: b.time_s,
+            pos: DVec3::new(b.x_mm, b.y_mm, b.z_mm) * 1e-3,
+            mode: if b.mode == "tension" {
+                BreakMode::Tension
+            } else {
+                BreakMode::Shear
+            },
+        })
+        .collect();
+    let ring_rows: Vec<crate::output::table::RingRow> =
+        read_csv(&dir.join("rings.csv")).unwrap_or_default();
+    let rings = ring_profiles(&ring_rows);
+    let height = match scn.specimen.shape {
+        ShapeKind::Box => scn.specimen.size_z_mm,
+        ShapeKind::Cylinder => scn.specimen.height_mm,
+    } * 1e-3;
+    let half = match scn.specimen.shape {
+        ShapeKind::Box => 0.5 * scn.specimen.size_x_mm.min(scn.specimen.size_y_mm),
+        ShapeKind::Cylinder => scn.specimen.radius_mm,
+    };
+    let grid_frame = if scn.flow.enabled {
+        let mut fp = scn.coupling().flow;
+        fp.r_inner = hole;
+        fp.center = axis.to_array();
+        fp.height = height;
+        let rows: Vec<crate::output::table::BlockRow> =
+            read_csv(&dir.join("blocks.csv")).unwrap_or_default();
+        // The last iteration's rows only.
+        let last = rows.last().map_or(0.0, |r| r.time_s);
+        let rows: Vec<_> = rows.into_iter().filter(|r| r.time_s == last).collect();
+        crate::flow::Grid::new(&fp).ok().and_then(|g| {
+            let geo = GridFrame::geometry(&g);
+            crate::output::table::grid_from_blocks(&geo, &rows).ok()
+        })
+    } else {
+        None
+    };
+    let figs = dir.join("figures");
+    std::fs::create_dir_all(&figs).map_err(io(&figs))?;
+    let ring = rings.last();
+    let risnes = ring.and_then(|_| {
+        if scn.specimen.shape != ShapeKind::Cylinder {
+            return None;
+        }
+        let input = crate::analytical::RisnesInput {
+            sigma: scn.loading.sigma_r_mpa * 1e6,
+            ri: hole,
+            ro: scn.specimen.radius_mm * 1e-3,
+            ..Default::default()
+        };
+        input
+            .solve()
+            .ok()
+            .map(|s| crate::output::plot::risnes_curves(&s, 200))
+    });
+    let f = RunFigures {
+        series: &series,
+        breaks: &breaks,
+        hole: HoleFrame::new(axis.to_array(), hole, 0.0),
+        z_range: (0.0, height),
+        crack_half_extent_mm: half,
+        grid: grid_frame.as_ref().map(|g| (g, 0)),
+        ring: ring.map(|r| (r, risnes)),
+        title: scn.run.name.clone(),
+    };
+    Ok(draw_all(&figs, &f)?)
+}
