@@ -1,0 +1,272 @@
+//! Scenario files and the run driver (issue 8): a good/bad corpus whose bad files carry
+//! their expected error in a `# error:` comment, an end-to-end run of a small scenario with
+//! every output checked, and interrupt + resume equal to an uninterrupted run.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use sanding::scenario::presets::PRESETS;
+use sanding::scenario::Scenario;
+
+fn bin() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_sanding"));
+    c.env("SANDING_QUIET", "1");
+    c
+}
+
+fn corpus(kind: &str) -> Vec<PathBuf> {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/scenarios")
+        .join(kind);
+    let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+        .collect();
+    v.sort();
+    v
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("sanding-scn-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+#[test]
+fn every_preset_and_good_file_is_valid() {
+    for (name, _, text) in PRESETS {
+        Scenario::from_toml(text).unwrap_or_else(|e| panic!("preset {name}: {e}"));
+    }
+    for p in corpus("good") {
+        let out = bin().arg("check").arg(&p).output().unwrap();
+        assert!(
+            out.status.success(),
+            "{}: {}",
+            p.display(),
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+}
+
+#[test]
+fn every_bad_file_fails_with_its_message_and_clobbers_nothing() {
+    let files = corpus("bad");
+    assert!(files.len() >= 10);
+    for p in files {
+        let text = std::fs::read_to_string(&p).unwrap();
+        let expected = text
+            .lines()
+            .find_map(|l| l.strip_prefix("# error: "))
+            .unwrap_or_else(|| panic!("{} has no `# error:` line", p.display()))
+            .trim()
+            .to_string();
+        let out = bin().arg("check").arg(&p).output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{} passed check", p.display());
+        assert!(
+            err.contains(&expected),
+            "{}: expected {expected:?} in:\n{err}",
+            p.display()
+        );
+        // `run` refuses it too, and leaves an existing output folder as it was.
+        let dir = tmp("bad");
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(dir.join("keep.txt"), "previous results").unwrap();
+        let out = bin()
+            .arg("run")
+            .arg(&p)
+            .arg("--out")
+            .arg(&dir)
+            .output()
+            .unwrap();
+        assert!(!out.status.success());
+        assert!(String::from_utf8_lossy(&out.stderr).contains(&expected));
+        assert_eq!(
+            std::fs::read_to_string(dir.join("keep.txt")).unwrap(),
+            "previous results"
+        );
+        assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 1);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
+
+fn tiny() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/scenarios/tiny.toml")
+}
+
+fn read(dir: &Path, f: &str) -> String {
+    std::fs::read_to_string(dir.join(f)).unwrap_or_else(|e| panic!("{f}: {e}"))
+}
+
+/// End to end on a small scenario: every output exists and parses, the CSV columns are as
+/// documented, the mass balance closes in the record, and an existing run is not clobbered.
+#[test]
+fn run_end_to_end_writes_every_output() {
+    let dir = tmp("e2e");
+    let out = bin()
+        .arg("run")
+        .arg(tiny())
+        .arg("--out")
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let series = read(&dir, "series.csv");
+    let header = series.lines().next().unwrap();
+    assert_eq!(
+        header,
+        "time_s,step,load_step,produced_mass_g,produced_count,sanding_rate_g_s,flow_rate_cm3_s,\
+         bonds_broken_tension,bonds_broken_shear,sigma_x_mpa,sigma_y_mpa,sigma_z_mpa,p0_mpa,\
+         mean_porosity,mean_permeability_darcy,dt_s,damping"
+    );
+    let rows: Vec<Vec<f64>> = series
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect();
+    assert!(rows.len() >= 4);
+    assert!(rows.iter().any(|r| r[2] == 1.0), "second load step reached");
+    assert!(read(&dir, "blocks.csv").starts_with(
+        "time_s,i,j,k,r_mm,theta_deg,z_mm,pressure_mpa,permeability_darcy,porosity,count\n"
+    ));
+    assert!(read(&dir, "rings.csv")
+        .starts_with("time_s,r_mm,sigma_r_mpa,sigma_theta_mpa,pressure_mpa\n"));
+    assert!(read(&dir, "breaks.csv").starts_with("time_s,x_mm,y_mm,z_mm,mode"));
+    let produced = read(&dir, "produced.csv");
+    let summary: serde_json::Value = serde_json::from_str(&read(&dir, "summary.json")).unwrap();
+    for k in [
+        "initial_mass_g",
+        "drilled_mass_g",
+        "produced_mass_g",
+        "produced_mass_preflow_g",
+        "remaining_mass_g",
+        "bonds_broken_tension",
+        "bonds_broken_shear",
+        "wall_time_s",
+        "failed_zone_depth_max_mm",
+        "depth_ratio_h_H",
+        "onset_time_s",
+    ] {
+        assert!(summary.get(k).is_some(), "summary.json lacks {k}");
+    }
+    let g = |k: &str| summary[k].as_f64().unwrap();
+    let total = g("remaining_mass_g")
+        + g("drilled_mass_g")
+        + g("produced_mass_g")
+        + g("produced_mass_preflow_g");
+    assert!(((total - g("initial_mass_g")) / g("initial_mass_g")).abs() < 1e-12);
+    // The produced grains file adds up to the record.
+    let flow_mass: f64 = produced
+        .lines()
+        .skip(1)
+        .filter(|l| l.ends_with("false"))
+        .map(|l| l.split(',').nth(3).unwrap().parse::<f64>().unwrap())
+        .sum();
+    let last = rows.last().unwrap();
+    assert!((flow_mass - last[3]).abs() <= 1e-9 * last[3].max(1.0));
+    assert!((flow_mass - g("produced_mass_g")).abs() <= 1e-9 * flow_mass.max(1.0));
+    for f in [
+        "vtk/balls.pvd",
+        "vtk/bonds.pvd",
+        "vtk/breaks.pvd",
+        "vtk/grid.pvd",
+        "figures/sand.png",
+        "figures/cracks.svg",
+        "scenario.toml",
+        "checkpoint.bin",
+    ] {
+        assert!(dir.join(f).exists(), "{f} missing");
+    }
+    // The resolved scenario is itself a valid scenario.
+    Scenario::from_toml(&read(&dir, "scenario.toml")).unwrap();
+    // Running again into the same folder is refused and changes nothing.
+    let before = read(&dir, "series.csv");
+    let out = bin()
+        .arg("run")
+        .arg(tiny())
+        .arg("--out")
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("refusing"));
+    assert_eq!(read(&dir, "series.csv"), before);
+    // `sanding plot` redraws the figures from the files.
+    std::fs::remove_file(dir.join("figures/sand.png")).unwrap();
+    let out = bin().arg("plot").arg(&dir).output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(dir.join("figures/sand.png").exists());
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// A run stopped mid-way (as by Ctrl-C) and resumed ends with the same records and final
+/// state as one that never stopped, on a different thread count.
+#[test]
+fn interrupted_and_resumed_equals_uninterrupted() {
+    let a = tmp("straight");
+    let b = tmp("resumed");
+    let out = bin()
+        .args(["run", "--threads", "2"])
+        .arg(tiny())
+        .arg("--out")
+        .arg(&a)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let out = bin()
+        .args(["run", "--threads", "1", "--stop-after", "2"])
+        .arg(tiny())
+        .arg("--out")
+        .arg(&b)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("sanding resume"));
+    let partial = read(&b, "series.csv");
+    assert_eq!(partial.lines().count(), 3, "two iterations before the stop");
+    let out = bin()
+        .args(["resume", "--threads", "2"])
+        .arg(&b)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for f in [
+        "series.csv",
+        "blocks.csv",
+        "rings.csv",
+        "breaks.csv",
+        "produced.csv",
+        "breakout.csv",
+    ] {
+        assert!(read(&a, f) == read(&b, f), "{f} differs after resume");
+    }
+    let last = std::fs::read_dir(a.join("vtk"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .filter(|n| n.starts_with("balls_") && n.ends_with(".vtu"))
+        .max()
+        .unwrap();
+    assert!(
+        read(&a, &format!("vtk/{last}")) == read(&b, &format!("vtk/{last}")),
+        "final balls differ"
+    );
+    std::fs::remove_dir_all(&a).unwrap();
+    std::fs::remove_dir_all(&b).unwrap();
+}
