@@ -351,9 +351,73 @@ pub struct Scenario {
     pub schedule: Vec<ScheduleStep>,
     #[serde(default)]
     pub output: OutputSection,
+    /// Optional series of runs that differ in one key (e.g. the outer-pressure series).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sweep: Option<Sweep>,
+}
+
+/// `[sweep]`: run the scenario once per value of one key, each into its own sub-folder.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Sweep {
+    /// Dotted key, e.g. `flow.dem_steps_per_iteration`; `schedule.KEY` sets KEY in every
+    /// load step.
+    pub key: String,
+    pub values: Vec<toml::Value>,
 }
 
 impl Scenario {
+    /// The runs of a sweep as (sub-folder name, scenario), or the scenario itself.
+    pub fn expand(&self) -> Result<Vec<(String, Scenario)>, ScenarioError> {
+        let Some(sw) = &self.sweep else {
+            return Ok(vec![(String::new(), self.clone())]);
+        };
+        if sw.values.is_empty() {
+            return Err(bad("sweep.values", "needs at least one value"));
+        }
+        let mut base = self.clone();
+        base.sweep = None;
+        let tree = toml::Value::try_from(&base).map_err(|e| ScenarioError::Parse(e.to_string()))?;
+        let (section, key) = sw
+            .key
+            .split_once('.')
+            .ok_or_else(|| bad("sweep.key", format!("{:?} must be SECTION.KEY", sw.key)))?;
+        let mut out = Vec::new();
+        for v in &sw.values {
+            let mut t = tree.clone();
+            let sec = t
+                .get_mut(section)
+                .ok_or_else(|| bad("sweep.key", format!("no section [{section}]")))?;
+            match sec {
+                toml::Value::Array(steps) => {
+                    for st in steps {
+                        if let Some(tab) = st.as_table_mut() {
+                            tab.insert(key.to_string(), v.clone());
+                        }
+                    }
+                }
+                toml::Value::Table(tab) => {
+                    if !tab.contains_key(key) && section != "specimen" {
+                        return Err(bad("sweep.key", format!("[{section}] has no key {key:?}")));
+                    }
+                    tab.insert(key.to_string(), v.clone());
+                }
+                _ => return Err(bad("sweep.key", format!("{section} is not a table"))),
+            }
+            let text = toml::to_string(&t).map_err(|e| ScenarioError::Parse(e.to_string()))?;
+            let mut scn: Scenario = toml::from_str(&text)
+                .map_err(|e| bad("sweep.values", format!("{v}: {e}")))?;
+            let label = match v {
+                toml::Value::String(s) => s.clone(),
+                other => other.to_string(),
+            };
+            scn.run.name = format!("{} {}={}", self.run.name, sw.key, label);
+            scn.validate()?;
+            out.push((format!("{key}={label}"), scn));
+        }
+        Ok(out)
+    }
+
     /// Parses and validates a scenario; errors name the key.
     pub fn from_toml(text: &str) -> Result<Self, ScenarioError> {
         let s: Scenario = toml::from_str(text).map_err(|e| ScenarioError::Parse(e.to_string()))?;
@@ -532,6 +596,9 @@ impl Scenario {
                     pos(&format!("schedule[{k}].sigma_h_min_mpa"), v)?;
                 }
             }
+        }
+        if self.sweep.is_some() {
+            self.expand()?;
         }
         let o = &self.output;
         range("output.ring_spacing_mm", o.ring_spacing_mm, 1e-3, 1.0)?;

@@ -175,9 +175,21 @@ fn available_memory() -> Option<u64> {
     Some(kb * 1024)
 }
 
-/// Runs a scenario into `out`, which must not hold a previous run.
+/// Runs a scenario into `out`, which must not hold a previous run. A sweep runs each case
+/// into `out/KEY=VALUE/` and returns the last summary.
 pub fn run(scn: &Scenario, out: &Path, opts: &RunOptions) -> Result<Summary, RunError> {
     scn.validate()?;
+    if scn.sweep.is_some() {
+        refuse_non_empty(out)?;
+        std::fs::create_dir_all(out).map_err(io(out))?;
+        let sp = out.join("scenario.toml");
+        write_atomic(&sp, scn.to_toml().as_bytes()).map_err(io(&sp))?;
+        let mut last = None;
+        for (sub, case) in scn.expand()? {
+            last = Some(run(&case, &out.join(sub), opts)?);
+        }
+        return Ok(last.expect("a sweep has at least one case"));
+    }
     let need = scn.memory_estimate();
     if let Some(avail) = available_memory() {
         if need > avail {
@@ -190,6 +202,14 @@ pub fn run(scn: &Scenario, out: &Path, opts: &RunOptions) -> Result<Summary, Run
             )));
         }
     }
+    refuse_non_empty(out)?;
+    std::fs::create_dir_all(out).map_err(io(out))?;
+    let sp = out.join("scenario.toml");
+    write_atomic(&sp, scn.to_toml().as_bytes()).map_err(io(&sp))?;
+    drive(scn, out, None, opts)
+}
+
+fn refuse_non_empty(out: &Path) -> Result<(), RunError> {
     if out.exists() && std::fs::read_dir(out).map_err(io(out))?.next().is_some() {
         return Err(RunError::Refused(format!(
             "refusing to write into {}: it is not empty (a previous run?). Use `sanding resume {}` \
@@ -198,17 +218,31 @@ pub fn run(scn: &Scenario, out: &Path, opts: &RunOptions) -> Result<Summary, Run
             out.display()
         )));
     }
-    std::fs::create_dir_all(out).map_err(io(out))?;
-    let sp = out.join("scenario.toml");
-    write_atomic(&sp, scn.to_toml().as_bytes()).map_err(io(&sp))?;
-    drive(scn, out, None, opts)
+    Ok(())
 }
 
-/// Continues the run in `dir` from its last checkpoint.
+/// Continues the run in `dir` from its last checkpoint (for a sweep: every unfinished case).
 pub fn resume(dir: &Path, opts: &RunOptions) -> Result<Summary, RunError> {
     let sp = dir.join("scenario.toml");
     let text = std::fs::read_to_string(&sp).map_err(io(&sp))?;
     let scn = Scenario::from_toml(&text)?;
+    if scn.sweep.is_some() {
+        let mut last = None;
+        for (sub, case) in scn.expand()? {
+            let d = dir.join(&sub);
+            last = Some(if d.join("summary.json").exists() {
+                continue;
+            } else if d.join("checkpoint.bin").exists() {
+                resume(&d, opts)?
+            } else {
+                if d.exists() {
+                    std::fs::remove_dir_all(&d).map_err(io(&d))?;
+                }
+                run(&case, &d, opts)?
+            });
+        }
+        return last.ok_or_else(|| RunError::Refused("every case of the sweep is finished".into()));
+    }
     let ck = read_checkpoint(dir)?;
     drive(&scn, dir, Some(ck), opts)
 }
