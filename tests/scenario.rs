@@ -281,9 +281,13 @@ fn sweeps_expand_per_value() {
     let p0: Vec<f64> = cases.iter().map(|(_, c)| c.schedule[0].p0_mpa).collect();
     assert_eq!(p0, vec![0.1, 1.0, 5.0, 10.0, 15.0]);
     assert_eq!(cases[4].0, "p0_mpa=15.0");
-    let s = Scenario::from_toml(sanding::scenario::presets::preset("sens-sphere-size").unwrap()).unwrap();
+    let s = Scenario::from_toml(sanding::scenario::presets::preset("sens-sphere-size").unwrap())
+        .unwrap();
     let c = s.expand().unwrap();
-    assert_eq!(c[1].1.flow.sphere_sizing, sanding::measure::SphereSizing::PaperLiteral);
+    assert_eq!(
+        c[1].1.flow.sphere_sizing,
+        sanding::measure::SphereSizing::PaperLiteral
+    );
     let bad = "[sweep]\nkey = \"flow.no_such_key\"\nvalues = [1]\n[[schedule]]\np0_mpa = 1.0\nmax_time_s = 0.1\n";
     let e = Scenario::from_toml(bad).unwrap_err().to_string();
     assert!(e.contains("sweep.key"), "{e}");

@@ -405,8 +405,8 @@ impl Scenario {
                 _ => return Err(bad("sweep.key", format!("{section} is not a table"))),
             }
             let text = toml::to_string(&t).map_err(|e| ScenarioError::Parse(e.to_string()))?;
-            let mut scn: Scenario = toml::from_str(&text)
-                .map_err(|e| bad("sweep.values", format!("{v}: {e}")))?;
+            let mut scn: Scenario =
+                toml::from_str(&text).map_err(|e| bad("sweep.values", format!("{v}: {e}")))?;
             let label = match v {
                 toml::Value::String(s) => s.clone(),
                 other => other.to_string(),

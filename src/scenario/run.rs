@@ -115,6 +115,8 @@ pub struct Summary {
     pub damping: f64,
     pub wall_time_s: f64,
     pub balls: usize,
+    /// Simulated time at which drilling began: breaks before it come from loading.
+    pub drill_time_s: Option<f64>,
 }
 
 struct Log {
@@ -820,6 +822,7 @@ fn summary(scn: &Scenario, spec: &Specimen, c: Option<&Coupled>, wall: f64) -> S
         damping: sim.params.local_damping,
         wall_time_s: wall,
         balls: sim.particles.len(),
+        drill_time_s: spec.drill_time,
     }
 }
 
@@ -878,9 +881,15 @@ pub fn figures(scn: &Scenario, dir: &Path) -> Result<Vec<PathBuf>, RunError> {
         }
         ShapeKind::Cylinder => DVec2::ZERO,
     };
+    // Only the breaks since drilling began: those from loading the specimen are left out.
+    let t_drill = std::fs::read_to_string(dir.join("summary.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .and_then(|v| v["drill_time_s"].as_f64())
+        .unwrap_or(0.0);
     let breaks: Vec<BreakPoint> = br
         .iter()
-        .filter(|b| b.mode != "removal")
+        .filter(|b| b.mode != "removal" && b.time_s >= t_drill)
         .map(|b| BreakPoint {
             time: b.time_s,
             pos: DVec3::new(b.x_mm, b.y_mm, b.z_mm) * 1e-3,
