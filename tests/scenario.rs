@@ -182,6 +182,45 @@ fn run_end_to_end_writes_every_output() {
     ] {
         assert!(dir.join(f).exists(), "{f} missing");
     }
+    // The VTK files open in a reader we did not write (meshio), and hold what the run wrote
+    // elsewhere: ball count (summary.json), block permeabilities (blocks.csv).
+    if std::env::var_os("SANDING_SKIP_PYTHON").is_none() {
+        let script = r#"
+import csv, glob, json, sys
+import meshio, numpy as np
+d = sys.argv[1]
+s = json.load(open(d + "/summary.json"))
+balls = sorted(glob.glob(d + "/vtk/balls_*.vtu"))[-1]
+m = meshio.read(balls)
+assert len(m.points) == s["balls"], (len(m.points), s["balls"])
+for a in ["radius", "velocity", "intact_bonds", "produced", "id"]:
+    assert a in m.point_data, a
+assert np.all(m.point_data["radius"] >= 0.4e-3 - 1e-12)
+g = meshio.read(sorted(glob.glob(d + "/vtk/grid_*.vtu"))[-1])
+k = np.concatenate([np.ravel(c) for c in g.cell_data["permeability_darcy"]])
+rows = list(csv.DictReader(open(d + "/blocks.csv")))
+t = rows[-1]["time_s"]
+last = [r for r in rows if r["time_s"] == t]
+order = sorted(range(len(last)), key=lambda i: (int(last[i]["k"]), int(last[i]["j"]), int(last[i]["i"])))
+ref = np.array([float(last[i]["permeability_darcy"]) for i in order])
+assert len(k) == len(ref), (len(k), len(ref))
+assert np.allclose(np.sort(k), np.sort(ref), rtol=1e-12), (k, ref)
+print("vtk ok")
+"#;
+        let out = Command::new("python3")
+            .arg("-c")
+            .arg(script)
+            .arg(&dir)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "meshio check failed (install with `python3 -m pip install meshio numpy`, or set \
+             SANDING_SKIP_PYTHON=1):\n{}{}",
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
     // The resolved scenario is itself a valid scenario.
     Scenario::from_toml(&read(&dir, "scenario.toml")).unwrap();
     // Running again into the same folder is refused and changes nothing.

@@ -63,11 +63,20 @@ pub struct RunOptions {
 }
 
 static INTERRUPTED: AtomicBool = AtomicBool::new(false);
+static IN_FLOW: AtomicBool = AtomicBool::new(false);
 
-/// Installs the Ctrl-C handler once: the run checkpoints at the end of the current
-/// iteration and stops.
+/// Installs the Ctrl-C handler once. In the flow stage the run checkpoints at the end of the
+/// current iteration and stops; before it (specimen preparation, which has no checkpoint)
+/// Ctrl-C stops at once, leaving only files that were completely written.
 pub fn install_interrupt_handler() {
-    let _ = ctrlc::set_handler(|| INTERRUPTED.store(true, Ordering::SeqCst));
+    let _ = ctrlc::set_handler(|| {
+        if IN_FLOW.load(Ordering::SeqCst) && !INTERRUPTED.swap(true, Ordering::SeqCst) {
+            eprintln!("\ninterrupt: checkpointing at the end of this flow iteration (Ctrl-C again to quit now)");
+        } else {
+            eprintln!("\ninterrupted");
+            std::process::exit(130);
+        }
+    });
 }
 
 const CKPT_MAGIC: &[u8; 8] = b"SANDRUN\0";
@@ -333,6 +342,7 @@ fn drive(
         }
     };
     extra.preparation_done = true;
+    IN_FLOW.store(true, Ordering::SeqCst);
     let total_time: f64 = c.state.schedule.iter().map(|s| s.max_time).sum();
     if !quiet && std::io::stderr().is_terminal() {
         let bar = indicatif::ProgressBar::new(1000);
