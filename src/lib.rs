@@ -15,6 +15,7 @@ pub mod coupling;
 pub mod dem;
 pub mod flow;
 pub mod fsutil;
+pub mod lab;
 pub mod measure;
 pub mod output;
 pub mod specimen;

@@ -18,6 +18,8 @@ enum Command {
     /// Analytical solutions: Risnes et al. (1982) borehole with flow, Kirsch.
     #[command(subcommand_required = false)]
     Analytical(cli::analytical::AnalyticalArgs),
+    /// Virtual laboratory: UCS, triaxial, envelope, calibration of micro-properties.
+    Lab(Box<cli::lab::LabArgs>),
 }
 
 fn main() {
@@ -25,6 +27,7 @@ fn main() {
     let result = match cli.command {
         Command::Bench(a) => cli::bench::run(a),
         Command::Analytical(a) => cli::analytical::run(a),
+        Command::Lab(a) => cli::lab::run(*a),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

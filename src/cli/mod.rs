@@ -1,3 +1,4 @@
 //! Command-line front ends. They parse, call the library and print; no physics here.
 pub mod analytical;
 pub mod bench;
+pub mod lab;

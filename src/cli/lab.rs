@@ -1,0 +1,430 @@
+//! `sanding lab`: the virtual laboratory (issue 5) — UCS and triaxial tests, the
+//! Mohr–Coulomb envelope and the calibration of micro-properties.
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{bail, Context};
+use clap::{Args, Subcommand};
+use sanding::lab::{
+    calibrate, compression_test, envelope, CalParam, CalibrateParams, Material, MohrFigure,
+    SpecimenParams, Targets, TestParams,
+};
+use sanding::output::plot::Figure;
+
+#[derive(Debug, Args)]
+pub struct LabArgs {
+    #[command(subcommand)]
+    test: LabCommand,
+}
+
+#[derive(Debug, Subcommand)]
+enum LabCommand {
+    /// Unconfined compression: the cylinder wall is moved away, the platens close at a
+    /// constant strain rate until the stress drops below 70 % of its peak.
+    Ucs(Common),
+    /// Triaxial compression at --confining MPa held by a servo cylinder wall.
+    Triaxial(Triaxial),
+    /// Tests at several confinements, a Mohr–Coulomb fit (c, φ) and a Mohr-circle plot.
+    Envelope(EnvelopeArgs),
+    /// Search the micro-properties that reproduce target macro-properties and write them as
+    /// a scenario `[material]` fragment.
+    Calibrate(CalibrateArgs),
+}
+
+/// Options shared by every lab command.
+#[derive(Debug, Args)]
+struct Common {
+    /// Small specimen (R = 6 mm, h = 12 mm, ~260 balls): runs in seconds, coarse figures.
+    /// Default: a 1-inch plug Ø 25 × 50 mm (~4,800 balls).
+    #[arg(long)]
+    small: bool,
+    /// Specimen radius (mm), overriding --small / the default.
+    #[arg(long, value_name = "MM")]
+    radius_mm: Option<f64>,
+    /// Specimen height (mm); default twice the radius for --radius-mm.
+    #[arg(long, value_name = "MM")]
+    height_mm: Option<f64>,
+    /// Seed of the packing and of the bonded-contact choice.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Print one JSON object on stdout instead of writing files.
+    #[arg(long)]
+    json: bool,
+    /// Output folder for CSV, PNG, SVG and JSON.
+    #[arg(long, value_name = "DIR", default_value = "lab-out")]
+    out: PathBuf,
+    /// Axial strain rate (1/s) in density-scaled time (Δt = 1e-7 s): strain per step =
+    /// rate × 1e-7.
+    #[arg(long, default_value_t = 2.5)]
+    strain_rate: f64,
+    /// Stop at this axial strain (%) if the post-peak drop has not come.
+    #[arg(long, default_value_t = 3.0)]
+    strain_cap_pct: f64,
+    /// Read the starting material from a scenario file's [material] table.
+    #[arg(long, value_name = "FILE")]
+    material: Option<PathBuf>,
+    /// Contact modulus E_c (GPa); Table 2: 7.
+    #[arg(long)]
+    contact_modulus_gpa: Option<f64>,
+    /// Contact ks/kn; Table 2: 0.2.
+    #[arg(long)]
+    stiffness_ratio: Option<f64>,
+    /// Particle friction coefficient; Table 2: 1.5.
+    #[arg(long)]
+    friction: Option<f64>,
+    /// Bond modulus Ē_c (GPa); Table 2: 20.
+    #[arg(long)]
+    bond_modulus_gpa: Option<f64>,
+    /// Bond k̄s/k̄n; Table 2: 0.2.
+    #[arg(long)]
+    bond_stiffness_ratio: Option<f64>,
+    /// Bond tensile strength σ̄_c (MPa); Table 2: 400.
+    #[arg(long)]
+    bond_tensile_mpa: Option<f64>,
+    /// Bond shear strength τ̄_c (MPa); Table 2: 900.
+    #[arg(long)]
+    bond_shear_mpa: Option<f64>,
+    /// Multiply both bond strengths by this (after the explicit values).
+    #[arg(long, default_value_t = 1.0)]
+    bond_strength_scale: f64,
+    /// Fraction of contacts bonded; Table 2: 0.3 (0 = unbonded).
+    #[arg(long)]
+    bond_fraction: Option<f64>,
+}
+
+#[derive(Debug, Args)]
+struct Triaxial {
+    /// Confining stress σ3 (MPa, compression positive).
+    #[arg(long, value_name = "MPa")]
+    confining: f64,
+    #[command(flatten)]
+    common: Common,
+}
+
+#[derive(Debug, Args)]
+struct EnvelopeArgs {
+    /// Confining stresses (MPa), comma separated; 0 is the UCS test.
+    #[arg(long, value_name = "MPa,...", default_value = "0,5,10,20")]
+    confining: String,
+    #[command(flatten)]
+    common: Common,
+}
+
+#[derive(Debug, Args)]
+struct CalibrateArgs {
+    /// Target Young's modulus E50 (GPa); Table 1 gives none.
+    #[arg(long)]
+    target_e_gpa: Option<f64>,
+    /// Target Poisson's ratio (Table 1: 0.2).
+    #[arg(long)]
+    target_nu: Option<f64>,
+    /// Target UCS (MPa; §3.2: about 20).
+    #[arg(long)]
+    target_ucs_mpa: Option<f64>,
+    /// Target cohesion (MPa; Table 1: 4.3); needs an envelope per evaluation.
+    #[arg(long)]
+    target_c_mpa: Option<f64>,
+    /// Target friction angle (degrees; Table 1: 46.5); needs an envelope per evaluation.
+    #[arg(long)]
+    target_phi_deg: Option<f64>,
+    /// Use Table 1's targets (ν 0.2, UCS 20 MPa, c 4.3 MPa, φ 46.5°) for any not given.
+    #[arg(long)]
+    table1: bool,
+    /// Micro-properties to search, comma separated: contact_modulus (ec), bond_modulus
+    /// (ebar), moduli (both), tensile_strength (sigma), shear_strength (tau), strengths
+    /// (both), friction (mu), stiffness_ratio (ks: contacts and bonds), bond_fraction.
+    #[arg(long, default_value = "strengths,tau,ks")]
+    params: String,
+    /// Confinements (MPa) of the envelope used for c and φ.
+    #[arg(long, default_value = "0,5,10")]
+    envelope_confining: String,
+    /// Most test evaluations (an envelope counts as one).
+    #[arg(long, default_value_t = 16)]
+    max_evals: usize,
+    /// Stop when every target is within this relative error.
+    #[arg(long, default_value_t = 0.03)]
+    tolerance: f64,
+    /// Where to write the calibrated [material] fragment; default OUT/calibrated.toml.
+    #[arg(long, value_name = "FILE")]
+    write: Option<PathBuf>,
+    #[command(flatten)]
+    common: Common,
+}
+
+fn list_mpa(s: &str) -> anyhow::Result<Vec<f64>> {
+    s.split(',')
+        .map(|t| {
+            t.trim()
+                .parse::<f64>()
+                .map(|v| v * 1e6)
+                .with_context(|| format!("expected comma-separated numbers (MPa), got {s:?}"))
+        })
+        .collect()
+}
+
+impl Common {
+    fn params(&self) -> anyhow::Result<TestParams> {
+        let mut sp = if self.small {
+            SpecimenParams::small()
+        } else {
+            SpecimenParams::standard()
+        };
+        if let Some(r) = self.radius_mm {
+            sp.radius = r * 1e-3;
+            sp.height = 2.0 * sp.radius;
+        }
+        if let Some(h) = self.height_mm {
+            sp.height = h * 1e-3;
+        }
+        sp.seed = self.seed;
+        let mut m = Material::default();
+        if let Some(f) = &self.material {
+            let text =
+                std::fs::read_to_string(f).with_context(|| format!("reading {}", f.display()))?;
+            m = Material::from_toml(&text, &m).with_context(|| f.display().to_string())?;
+        }
+        let set = |dst: &mut f64, v: Option<f64>, unit: f64| {
+            if let Some(v) = v {
+                *dst = v * unit;
+            }
+        };
+        set(&mut m.contact_modulus, self.contact_modulus_gpa, 1e9);
+        set(&mut m.stiffness_ratio, self.stiffness_ratio, 1.0);
+        set(&mut m.friction, self.friction, 1.0);
+        set(&mut m.bond_modulus, self.bond_modulus_gpa, 1e9);
+        set(&mut m.bond_stiffness_ratio, self.bond_stiffness_ratio, 1.0);
+        set(&mut m.bond_tensile_strength, self.bond_tensile_mpa, 1e6);
+        set(&mut m.bond_shear_strength, self.bond_shear_mpa, 1e6);
+        set(&mut m.bond_fraction, self.bond_fraction, 1.0);
+        if self.bond_strength_scale.is_nan() || self.bond_strength_scale <= 0.0 {
+            bail!("--bond-strength-scale must be > 0");
+        }
+        m = m.with_strength_scale(self.bond_strength_scale);
+        m.validate()?;
+        Ok(TestParams {
+            material: m,
+            specimen: sp,
+            strain_rate: self.strain_rate,
+            strain_cap: self.strain_cap_pct / 100.0,
+            ..TestParams::default()
+        })
+    }
+}
+
+fn mkdir(dir: &Path) -> anyhow::Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))
+}
+
+pub fn run(args: LabArgs) -> anyhow::Result<()> {
+    let t0 = Instant::now();
+    match args.test {
+        LabCommand::Ucs(c) => single(&c, 0.0, t0),
+        LabCommand::Triaxial(t) => {
+            if t.confining.is_nan() || t.confining < 0.0 {
+                bail!("--confining must be >= 0 MPa");
+            }
+            single(&t.common, t.confining * 1e6, t0)
+        }
+        LabCommand::Envelope(e) => {
+            let p = e.common.params()?;
+            let conf = list_mpa(&e.confining)?;
+            let env = envelope(&p, &conf)?;
+            if e.common.json {
+                println!("{}", serde_json::to_string(&env)?);
+                return Ok(());
+            }
+            let out = &e.common.out;
+            mkdir(out)?;
+            for t in &env.tests {
+                let stem = format!("triaxial-{}mpa", t.confining_mpa);
+                t.write(
+                    out,
+                    &stem,
+                    &format!("Compression test, σ3 = {} MPa", t.confining_mpa),
+                )?;
+            }
+            let mut csv = String::from("confining_mpa,sigma3_at_peak_mpa,peak_sigma1_mpa,youngs_modulus_gpa,poisson_ratio,broken_tension,broken_shear\n");
+            for t in &env.tests {
+                csv.push_str(&format!(
+                    "{},{:.4},{:.4},{:.4},{:.4},{},{}\n",
+                    t.confining_mpa,
+                    t.lateral_stress_at_peak_mpa,
+                    t.peak_stress_mpa,
+                    t.youngs_modulus_gpa,
+                    t.poisson_ratio,
+                    t.bonds_broken_tension,
+                    t.bonds_broken_shear
+                ));
+            }
+            sanding::fsutil::write_atomic(&out.join("envelope.csv"), csv.as_bytes())?;
+            sanding::fsutil::write_atomic(
+                &out.join("envelope.json"),
+                (serde_json::to_string_pretty(&env)? + "\n").as_bytes(),
+            )?;
+            MohrFigure {
+                envelope: &env,
+                title: "Mohr circles and Mohr–Coulomb envelope".into(),
+                reference: Some((4.3, 46.5, "paper Table 1: c = 4.3 MPa, φ = 46.5°".into())),
+            }
+            .save(&out.join("envelope"))?;
+            for t in &env.tests {
+                println!(
+                    "σ3 {:>5.1} MPa: σ1 peak {:.2} MPa, E50 {:.2} GPa, ν {:.3}, broken {} tension / {} shear",
+                    t.lateral_stress_at_peak_mpa,
+                    t.peak_stress_mpa,
+                    t.youngs_modulus_gpa,
+                    t.poisson_ratio,
+                    t.bonds_broken_tension,
+                    t.bonds_broken_shear
+                );
+            }
+            match &env.fit {
+                Some(f) => println!(
+                    "Mohr–Coulomb fit: C0 {:.2} MPa, N {:.3}, c {:.2} MPa, φ {:.1}° (R² {:.4})",
+                    f.c0_mpa, f.n, f.cohesion_mpa, f.friction_angle_deg, f.r2
+                ),
+                None => println!("no Mohr–Coulomb fit (fewer than two confinements or N <= 1)"),
+            }
+            println!(
+                "wrote {}/envelope.{{csv,json,png,svg}} and one curve per test in {:.1} s",
+                out.display(),
+                t0.elapsed().as_secs_f64()
+            );
+            Ok(())
+        }
+        LabCommand::Calibrate(a) => {
+            let base = a.common.params()?;
+            let t1 = if a.table1 {
+                Targets::table1()
+            } else {
+                Targets {
+                    youngs_modulus: None,
+                    poisson_ratio: None,
+                    ucs: None,
+                    cohesion: None,
+                    friction_angle_deg: None,
+                    weights: [1.0; 5],
+                }
+            };
+            let or = |v: Option<f64>, unit: f64, d: Option<f64>| v.map(|x| x * unit).or(d);
+            let targets = Targets {
+                youngs_modulus: or(a.target_e_gpa, 1e9, t1.youngs_modulus),
+                poisson_ratio: or(a.target_nu, 1.0, t1.poisson_ratio),
+                ucs: or(a.target_ucs_mpa, 1e6, t1.ucs),
+                cohesion: or(a.target_c_mpa, 1e6, t1.cohesion),
+                friction_angle_deg: or(a.target_phi_deg, 1.0, t1.friction_angle_deg),
+                weights: [1.0; 5],
+            };
+            let params = a
+                .params
+                .split(',')
+                .map(|s| {
+                    CalParam::parse(s.trim())
+                        .with_context(|| format!("unknown --params entry {s:?}"))
+                })
+                .collect::<anyhow::Result<Vec<_>>>()?;
+            let cp = CalibrateParams {
+                base,
+                targets,
+                params,
+                confinements: list_mpa(&a.envelope_confining)?,
+                max_evals: a.max_evals,
+                tolerance: a.tolerance,
+            };
+            let cal = calibrate(&cp)?;
+            let secs = t0.elapsed().as_secs_f64();
+            let toml = format!(
+                "# Calibrated by `sanding lab calibrate` ({} evaluations, {:.0} s, seed {}).\n# Residuals: {}\n{}",
+                cal.evaluations.len(),
+                secs,
+                a.common.seed,
+                cal.residuals
+                    .iter()
+                    .map(|r| format!("{} {:+.2} %", r.name, 100.0 * r.relative))
+                    .collect::<Vec<_>>()
+                    .join(", "),
+                cal.material.to_toml()
+            );
+            let path = a
+                .write
+                .clone()
+                .unwrap_or_else(|| a.common.out.join("calibrated.toml"));
+            if let Some(d) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+                mkdir(d)?;
+            }
+            sanding::fsutil::write_atomic(&path, toml.as_bytes())?;
+            if a.common.json {
+                println!("{}", serde_json::to_string(&cal)?);
+                return Ok(());
+            }
+            mkdir(&a.common.out)?;
+            sanding::fsutil::write_atomic(
+                &a.common.out.join("calibration.json"),
+                (serde_json::to_string_pretty(&cal)? + "\n").as_bytes(),
+            )?;
+            println!(
+                "{} after {} evaluations in {:.1} s (objective {:.3e})",
+                if cal.converged {
+                    "converged"
+                } else {
+                    "stopped (not converged)"
+                },
+                cal.evaluations.len(),
+                secs,
+                cal.objective
+            );
+            for r in &cal.residuals {
+                println!(
+                    "  {:<16} target {:>9.4}  achieved {:>9.4}  residual {:+.2} %",
+                    r.name,
+                    r.target,
+                    r.achieved,
+                    100.0 * r.relative
+                );
+            }
+            print!("{}", cal.material.to_toml());
+            println!("wrote {}", path.display());
+            Ok(())
+        }
+    }
+}
+
+fn single(c: &Common, confining: f64, t0: Instant) -> anyhow::Result<()> {
+    let p = TestParams {
+        confining,
+        ..c.params()?
+    };
+    let r = compression_test(&p)?;
+    if c.json {
+        println!("{}", serde_json::to_string(&r)?);
+        return Ok(());
+    }
+    mkdir(&c.out)?;
+    let (stem, title) = if confining > 0.0 {
+        (
+            format!("triaxial-{}mpa", confining / 1e6),
+            format!("Triaxial compression, σ3 = {} MPa", confining / 1e6),
+        )
+    } else {
+        ("ucs".to_string(), "Unconfined compression".to_string())
+    };
+    r.write(&c.out, &stem, &title)?;
+    println!(
+        "peak σ1 {:.2} MPa at εa {:.3} %, E50 {:.2} GPa, ν {:.3}, bonds {} installed, broken {} \
+         tension / {} shear; {} balls, {:.1} × {:.1} mm, stopped by {}, {:.1} s",
+        r.peak_stress_mpa,
+        100.0 * r.axial_strain_at_peak,
+        r.youngs_modulus_gpa,
+        r.poisson_ratio,
+        r.bonds_installed,
+        r.bonds_broken_tension,
+        r.bonds_broken_shear,
+        r.balls,
+        2.0 * r.specimen_radius_mm,
+        r.specimen_height_mm,
+        r.stopped_by,
+        t0.elapsed().as_secs_f64()
+    );
+    println!("wrote {}/{stem}.{{csv,json,png,svg}}", c.out.display());
+    Ok(())
+}

@@ -1,0 +1,843 @@
+//! The virtual laboratory (issue 5): unconfined and triaxial compression of a bonded
+//! cylinder, the Mohr–Coulomb envelope from several confinements, and the calibration of
+//! micro-properties (paper Table 2) against macro-properties (paper Table 1, §3.2).
+//!
+//! A test follows the PFC practice of Potyondy & Cundall (2004) on the engine of spec §1–§4:
+//!
+//! 1. **Packing** ([`prepare`]): [`specimen::generate`] grows a cylinder of balls (radii
+//!    U(0.4, 1.3) mm, Table 2) frictionless and seats it on servo walls at 1 MPa (spec §4.1).
+//!    The packing does not depend on the micro-properties under test, so one packing serves
+//!    every test of an envelope and every evaluation of a calibration: differences between
+//!    them come from the properties alone, not from a new random packing.
+//! 2. **Material** (in [`compression_test_on`]): contact stiffness, friction and damping are
+//!    applied, the walls get `kn_w = 4 R_mean E_c` (spec §1.3), the specimen is re-seated,
+//!    and a fraction of the contacts is bonded ([`specimen::bond`], spec §2.4).
+//! 3. **Confinement**: for σ3 > 0 the cylinder wall and the platens are servoed to σ3
+//!    (isotropic, [`specimen::load`]). For an unconfined test the cylinder wall loses its
+//!    servo and is moved to three times its radius, so it can never touch the specimen [CHOICE:
+//!    a servo with target 0 keeps touching and pushing on a bulging specimen], and the
+//!    specimen relaxes between fixed platens.
+//! 4. **Axial loading**: both platens move toward each other at a constant speed (strain
+//!    control) while the cylinder wall stays on its servo at σ3. The masses are
+//!    density-scaled (spec §3, allowed in quasi-static stages) so that every ball's safe time
+//!    step is [`TestParams::scaled_dt`]; the strain rate is therefore a strain per step in
+//!    disguise, and [`TestParams::strain_rate`] is quoted in that scaled time.
+//!
+//! Measured on the way (compression positive, geomechanics convention of the spec):
+//! axial stress = mean force of the two platens / initial cross-section; axial strain from
+//! the platen gap; radial strain from the cylinder wall's radius when confined, otherwise
+//! from the best-fit displacement gradient of all balls (as spec §5's strain rate, applied
+//! to displacements); volumetric strain `εa + 2 εr`; bonds broken in tension and shear.
+//!
+//! E is the **secant** modulus from the start of axial loading to 50 % of the peak deviator
+//! stress (E50, Schanz et al. 1999, the definition the paper's §3.2 quotes for Rahmati's
+//! calibration); ν = −Δεr/Δεa over the same range, always from the ball displacement fit.
+
+mod calibrate;
+mod envelope;
+mod plot;
+
+pub use calibrate::{
+    calibrate, CalParam, CalibrateParams, Calibration, Evaluation, Residual, Targets,
+};
+pub use envelope::{envelope, envelope_on, fit_mohr_coulomb, EnvelopeResult, MohrFit};
+pub use plot::{CurveFigure, MohrFigure};
+
+use std::path::Path;
+
+use glam::{DMat3, DVec2, DVec3};
+use serde::{Deserialize, Serialize};
+
+use crate::dem::wall::plane_gap;
+use crate::dem::{BallMaterial, BondMaterial, DemError, Servo, Stiffness, WallShape};
+use crate::output::OutputError;
+use crate::specimen::{
+    self, cycle_to_equilibrium, BondingParams, EquilibriumCriterion, GenerationParams, Loading,
+    ShapeParams, Specimen,
+};
+
+const MPA: f64 = 1e6;
+const GPA: f64 = 1e9;
+
+/// Errors of the laboratory.
+#[derive(Debug, thiserror::Error)]
+pub enum LabError {
+    #[error(transparent)]
+    Dem(#[from] DemError),
+    #[error(transparent)]
+    Output(#[from] OutputError),
+    #[error("{path}: {source}")]
+    Io {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{0}")]
+    Invalid(String),
+}
+
+/// Micro-properties of the bonded-particle material (SI units), Table 2 by default.
+/// [`Material::to_toml`] writes them as the scenario format's `[material]` table.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Material {
+    /// Grain density (kg/m³); Table 2: 2650.
+    pub density: f64,
+    /// Contact modulus E_c (Pa), PFC 4 convention `kn = 4 R E_c` (spec §1.1); Table 2: 7 GPa.
+    pub contact_modulus: f64,
+    /// ks/kn of the contacts; Table 2: 0.2.
+    pub stiffness_ratio: f64,
+    /// Particle friction coefficient; Table 2: 1.5.
+    pub friction: f64,
+    /// Parallel-bond modulus Ē_c (Pa); Table 2: 20 GPa.
+    pub bond_modulus: f64,
+    /// k̄s/k̄n; Table 2: 0.2.
+    pub bond_stiffness_ratio: f64,
+    /// Bond tensile strength σ̄_c (Pa); Table 2: 400 MPa.
+    pub bond_tensile_strength: f64,
+    /// Bond shear strength τ̄_c (Pa); Table 2: 900 MPa.
+    pub bond_shear_strength: f64,
+    /// Fraction of contacts bonded; Table 2's "degree of bonding" 0.3 (spec §2.5).
+    pub bond_fraction: f64,
+    /// Bond radius multiplier λ̄ ~ U(min, max) (paper §4.1; spec §2.1: min = 1e-3).
+    pub radius_multiplier_min: f64,
+    pub radius_multiplier_max: f64,
+    /// PFC local damping α (spec §1.4); 0.7.
+    pub local_damping: f64,
+}
+
+impl Default for Material {
+    fn default() -> Self {
+        Self {
+            density: 2650.0,
+            contact_modulus: 7.0 * GPA,
+            stiffness_ratio: 0.2,
+            friction: 1.5,
+            bond_modulus: 20.0 * GPA,
+            bond_stiffness_ratio: 0.2,
+            bond_tensile_strength: 400.0 * MPA,
+            bond_shear_strength: 900.0 * MPA,
+            bond_fraction: 0.3,
+            radius_multiplier_min: 1e-3,
+            radius_multiplier_max: 1.0,
+            local_damping: 0.7,
+        }
+    }
+}
+
+/// The `[material]` keys, in order, with their unit factor to SI.
+const TOML_KEYS: [(&str, f64); 12] = [
+    ("density_kg_m3", 1.0),
+    ("contact_modulus_gpa", GPA),
+    ("stiffness_ratio", 1.0),
+    ("friction", 1.0),
+    ("bond_modulus_gpa", GPA),
+    ("bond_stiffness_ratio", 1.0),
+    ("bond_tensile_strength_mpa", MPA),
+    ("bond_shear_strength_mpa", MPA),
+    ("bond_fraction", 1.0),
+    ("radius_multiplier_min", 1.0),
+    ("radius_multiplier_max", 1.0),
+    ("local_damping", 1.0),
+];
+
+impl Material {
+    fn fields(&self) -> [f64; 12] {
+        [
+            self.density,
+            self.contact_modulus,
+            self.stiffness_ratio,
+            self.friction,
+            self.bond_modulus,
+            self.bond_stiffness_ratio,
+            self.bond_tensile_strength,
+            self.bond_shear_strength,
+            self.bond_fraction,
+            self.radius_multiplier_min,
+            self.radius_multiplier_max,
+            self.local_damping,
+        ]
+    }
+
+    fn from_fields(v: [f64; 12]) -> Self {
+        Self {
+            density: v[0],
+            contact_modulus: v[1],
+            stiffness_ratio: v[2],
+            friction: v[3],
+            bond_modulus: v[4],
+            bond_stiffness_ratio: v[5],
+            bond_tensile_strength: v[6],
+            bond_shear_strength: v[7],
+            bond_fraction: v[8],
+            radius_multiplier_min: v[9],
+            radius_multiplier_max: v[10],
+            local_damping: v[11],
+        }
+    }
+
+    /// The `[material]` table of a scenario file (scenario keys, engineering units).
+    pub fn to_toml(&self) -> String {
+        let mut s = String::from("[material]\n");
+        for ((key, unit), v) in TOML_KEYS.iter().zip(self.fields()) {
+            s.push_str(&format!("{key} = {}\n", fmt_num(v / unit)));
+        }
+        s
+    }
+
+    /// Reads the `[material]` table written by [`Material::to_toml`] (plain `key = number`
+    /// lines; other tables are skipped). Missing keys keep the values of `base`.
+    pub fn from_toml(text: &str, base: &Material) -> Result<Self, LabError> {
+        let mut v = base.fields();
+        let mut in_material = false;
+        for (n, raw) in text.lines().enumerate() {
+            let line = raw.split('#').next().unwrap_or("").trim();
+            if line.is_empty() {
+                continue;
+            }
+            if line.starts_with('[') {
+                in_material = line == "[material]";
+                continue;
+            }
+            if !in_material {
+                continue;
+            }
+            let (key, val) = line.split_once('=').ok_or_else(|| {
+                LabError::Invalid(format!("line {}: expected key = value", n + 1))
+            })?;
+            let key = key.trim();
+            let k = TOML_KEYS
+                .iter()
+                .position(|(name, _)| *name == key)
+                .ok_or_else(|| {
+                    LabError::Invalid(format!("line {}: unknown [material] key {key:?}", n + 1))
+                })?;
+            let x: f64 = val.trim().parse().map_err(|_| {
+                LabError::Invalid(format!("line {}: {key} must be a number", n + 1))
+            })?;
+            v[k] = x * TOML_KEYS[k].1;
+        }
+        let m = Self::from_fields(v);
+        m.validate()?;
+        Ok(m)
+    }
+
+    pub fn validate(&self) -> Result<(), LabError> {
+        self.ball().validate()?;
+        self.bond().validate()?;
+        let ok = (0.0..=1.0).contains(&self.bond_fraction)
+            && self.radius_multiplier_min > 0.0
+            && self.radius_multiplier_min <= self.radius_multiplier_max
+            && (0.0..=1.0).contains(&self.local_damping);
+        if ok {
+            Ok(())
+        } else {
+            Err(LabError::Invalid(format!(
+                "material: bond_fraction in [0, 1], 0 < radius_multiplier_min <= max and \
+                 local_damping in [0, 1] needed, got {self:?}"
+            )))
+        }
+    }
+
+    pub fn ball(&self) -> BallMaterial {
+        BallMaterial {
+            density: self.density,
+            stiffness: Stiffness::Pfc4 {
+                modulus: self.contact_modulus,
+                ratio: self.stiffness_ratio,
+            },
+            friction: self.friction,
+        }
+    }
+
+    pub fn bond(&self) -> BondMaterial {
+        BondMaterial {
+            modulus: self.bond_modulus,
+            stiffness_ratio: self.bond_stiffness_ratio,
+            tensile_strength: self.bond_tensile_strength,
+            shear_strength: self.bond_shear_strength,
+        }
+    }
+
+    /// Both bond strengths multiplied by `s`.
+    pub fn with_strength_scale(mut self, s: f64) -> Self {
+        self.bond_tensile_strength *= s;
+        self.bond_shear_strength *= s;
+        self
+    }
+}
+
+/// Shortest decimal that reads back to the same f64 (Rust's `{}`), always with a point.
+fn fmt_num(x: f64) -> String {
+    let s = format!("{x}");
+    if s.contains('.') || s.contains('e') || s.contains("inf") || s.contains("NaN") {
+        s
+    } else {
+        format!("{s}.0")
+    }
+}
+
+/// The packing: geometry, grain sizes, porosity, seed (SI units).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SpecimenParams {
+    pub radius: f64,
+    pub height: f64,
+    /// Radii U(r_min, r_max); Table 2: 0.4–1.3 mm.
+    pub r_min: f64,
+    pub r_max: f64,
+    /// Target porosity of the generation (spec §4.1: 0.36).
+    pub porosity: f64,
+    /// Seed of the packing and of the choice of bonded contacts.
+    pub seed: u64,
+    /// Isotropic seating stress (Pa), spec §4.1 step 5: 1 MPa.
+    pub seat_stress: f64,
+}
+
+impl SpecimenParams {
+    /// The default "full-size" specimen: a 1-inch plug, Ø 25 mm × 50 mm (h = 2 D, about
+    /// 4,800 balls of Table 2's sizes, ~19 grains across). A Ø 38 × 76 mm core would take
+    /// ~17,000 balls and 3–4× longer per test on two cores; use `--radius-mm 19`.
+    pub fn standard() -> Self {
+        Self {
+            radius: 12.5e-3,
+            height: 50e-3,
+            r_min: 0.4e-3,
+            r_max: 1.3e-3,
+            porosity: 0.36,
+            seed: 1,
+            seat_stress: 1e6,
+        }
+    }
+    /// `--small`: R = 6 mm, h = 12 mm (about 260 balls), a test in seconds. Only ~5 grains
+    /// across, so its figures are those of a coarse specimen, not of the rock.
+    pub fn small() -> Self {
+        Self {
+            radius: 6e-3,
+            height: 12e-3,
+            ..Self::standard()
+        }
+    }
+}
+
+/// Inputs of one compression test.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TestParams {
+    pub material: Material,
+    pub specimen: SpecimenParams,
+    /// Confining stress σ3 (Pa, compression positive); 0 = unconfined (UCS).
+    pub confining: f64,
+    /// Axial strain rate (1/s) in density-scaled time; the strain per step is
+    /// `strain_rate × scaled_dt` (default 2.5 × 1e-7 = 2.5e-7).
+    pub strain_rate: f64,
+    /// Time step of density scaling (s); every ball's mass is set so this is its safe step.
+    pub scaled_dt: f64,
+    /// Stop once the deviator stress falls below this fraction of its peak (0.7).
+    pub stop_fraction: f64,
+    /// Stop at this axial strain in any case (0.03).
+    pub strain_cap: f64,
+    /// Record a curve point every this much axial strain (5e-5).
+    pub sample_strain: f64,
+    /// Step cap of each preparation stage (seating, confinement, release).
+    pub stage_max_steps: u64,
+}
+
+impl Default for TestParams {
+    fn default() -> Self {
+        Self {
+            material: Material::default(),
+            specimen: SpecimenParams::standard(),
+            confining: 0.0,
+            strain_rate: 2.5,
+            scaled_dt: 1e-7,
+            stop_fraction: 0.7,
+            strain_cap: 0.03,
+            sample_strain: 5e-5,
+            stage_max_steps: 40_000,
+        }
+    }
+}
+
+/// One point of the curve (strains compression positive).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Sample {
+    pub step: u64,
+    pub axial_strain: f64,
+    /// Radial strain used for the volumetric strain (wall when confined, balls otherwise).
+    pub radial_strain: f64,
+    /// Radial strain from the ball displacement fit (used for ν).
+    pub radial_strain_balls: f64,
+    pub volumetric_strain: f64,
+    /// Axial stress σ1 (Pa).
+    pub axial_stress: f64,
+    /// Lateral stress σ3 measured on the cylinder wall (Pa); 0 unconfined.
+    pub lateral_stress: f64,
+    /// Bonds broken so far (since bonding) in tension and in shear.
+    pub broken_tension: u64,
+    pub broken_shear: u64,
+}
+
+impl Sample {
+    pub fn deviator(&self) -> f64 {
+        self.axial_stress - self.lateral_stress
+    }
+}
+
+/// What one compression test gives. The JSON form has no wall-clock figures, so identical
+/// runs print identical JSON.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TestResult {
+    pub confining_mpa: f64,
+    /// Peak axial stress σ1 (MPa) — the UCS when unconfined.
+    pub peak_stress_mpa: f64,
+    pub peak_deviator_mpa: f64,
+    /// σ3 measured on the cylinder wall at the peak (MPa).
+    pub lateral_stress_at_peak_mpa: f64,
+    pub axial_strain_at_peak: f64,
+    /// Secant modulus to 50 % of the peak deviator (GPa).
+    pub youngs_modulus_gpa: f64,
+    pub poisson_ratio: f64,
+    pub bonds_installed: usize,
+    /// Bonds broken from bonding to the end of the test.
+    pub bonds_broken_tension: u64,
+    pub bonds_broken_shear: u64,
+    /// Of those, broken before the axial stage (release or confinement).
+    pub bonds_broken_before_loading: u64,
+    pub balls: usize,
+    pub specimen_radius_mm: f64,
+    pub specimen_height_mm: f64,
+    /// Porosity inside the walls after bonding, before confinement or release.
+    pub porosity: f64,
+    pub strain_rate: f64,
+    pub strain_per_step: f64,
+    pub loading_steps: u64,
+    /// `"post-peak drop"` or `"strain cap"`.
+    pub stopped_by: String,
+    pub seed: u64,
+    #[serde(skip)]
+    pub curve: Vec<Sample>,
+}
+
+impl TestResult {
+    /// The curve as CSV (strains in %, stresses in MPa).
+    pub fn curve_csv(&self) -> String {
+        let mut s = String::from(
+            "step,axial_strain_pct,radial_strain_pct,radial_strain_balls_pct,\
+             volumetric_strain_pct,axial_stress_mpa,lateral_stress_mpa,deviator_mpa,\
+             broken_tension,broken_shear\n",
+        );
+        for p in &self.curve {
+            s.push_str(&format!(
+                "{},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{},{}\n",
+                p.step,
+                100.0 * p.axial_strain,
+                100.0 * p.radial_strain,
+                100.0 * p.radial_strain_balls,
+                100.0 * p.volumetric_strain,
+                p.axial_stress / MPA,
+                p.lateral_stress / MPA,
+                p.deviator() / MPA,
+                p.broken_tension,
+                p.broken_shear
+            ));
+        }
+        s
+    }
+
+    /// Writes `STEM.csv`, `STEM.png` and `STEM.svg`, and `STEM.json`.
+    pub fn write(&self, dir: &Path, stem: &str, title: &str) -> Result<(), LabError> {
+        std::fs::create_dir_all(dir).map_err(|source| LabError::Io {
+            path: dir.display().to_string(),
+            source,
+        })?;
+        write(
+            &dir.join(format!("{stem}.csv")),
+            self.curve_csv().as_bytes(),
+        )?;
+        write(
+            &dir.join(format!("{stem}.json")),
+            (serde_json::to_string_pretty(self).unwrap_or_default() + "\n").as_bytes(),
+        )?;
+        use crate::output::plot::Figure;
+        CurveFigure {
+            result: self,
+            title: title.to_string(),
+        }
+        .save(&dir.join(stem))?;
+        Ok(())
+    }
+}
+
+pub(crate) fn write(path: &Path, data: &[u8]) -> Result<(), LabError> {
+    crate::fsutil::write_atomic(path, data).map_err(|source| LabError::Io {
+        path: path.display().to_string(),
+        source,
+    })
+}
+
+/// A generated, seated, unbonded packing ready for any number of tests.
+#[derive(Clone, Debug)]
+pub struct Prepared {
+    pub specimen: Specimen,
+    pub params: SpecimenParams,
+}
+
+/// Generates and seats the packing (spec §4.1 steps 1–5), frictionless growth, reference
+/// stiffness of Table 2 (the tested stiffness is applied per test).
+pub fn prepare(sp: &SpecimenParams) -> Result<Prepared, LabError> {
+    let g = GenerationParams {
+        shape: ShapeParams::Cylinder {
+            radius: sp.radius,
+            height: sp.height,
+        },
+        r_min: sp.r_min,
+        r_max: sp.r_max,
+        porosity: sp.porosity,
+        seed: sp.seed,
+        seat_stress: sp.seat_stress,
+        // P&C 2004: grow frictionless for a dense isotropic packing; no pilot search.
+        generation_friction: Some(0.0),
+        criterion: EquilibriumCriterion {
+            max_steps: 60_000,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let specimen = specimen::generate(&g)?;
+    Ok(Prepared {
+        specimen,
+        params: *sp,
+    })
+}
+
+/// Runs one compression test on a new packing ([`prepare`] then [`compression_test_on`]).
+pub fn compression_test(p: &TestParams) -> Result<TestResult, LabError> {
+    let prep = prepare(&p.specimen)?;
+    compression_test_on(&prep, p)
+}
+
+fn cylinder_radius(spec: &Specimen) -> f64 {
+    match spec.sim.walls[0].shape {
+        WallShape::Cylinder { radius, .. } => radius,
+        WallShape::Plane { .. } => f64::NAN,
+    }
+}
+
+fn criterion(p: &TestParams) -> EquilibriumCriterion {
+    EquilibriumCriterion {
+        max_steps: p.stage_max_steps,
+        ..Default::default()
+    }
+}
+
+/// Applies the material to a clone of the packing, re-seats, bonds, confines or releases,
+/// then loads axially at constant strain rate until the post-peak drop or the strain cap.
+pub fn compression_test_on(prep: &Prepared, p: &TestParams) -> Result<TestResult, LabError> {
+    p.material.validate()?;
+    let check = |ok: bool, what: &str| {
+        if ok {
+            Ok(())
+        } else {
+            Err(LabError::Invalid(what.to_string()))
+        }
+    };
+    check(
+        p.confining >= 0.0 && p.confining.is_finite(),
+        "confining stress must be >= 0",
+    )?;
+    check(
+        p.strain_rate > 0.0 && p.scaled_dt > 0.0,
+        "strain rate and scaled dt must be > 0",
+    )?;
+    check(
+        p.strain_cap > 0.0 && p.sample_strain > 0.0,
+        "strain cap and sampling must be > 0",
+    )?;
+    check(
+        p.stop_fraction > 0.0 && p.stop_fraction < 1.0,
+        "stop fraction must be in (0, 1)",
+    )?;
+    let sp = &prep.params;
+    let m = &p.material;
+    let mut spec = prep.specimen.clone();
+    let crit = criterion(p);
+
+    // Material: stiffness, mass, friction, damping; walls as stiff as a mean ball.
+    let ball = m.ball();
+    let radii = spec.sim.particles.radius.clone();
+    spec.sim.set_radii(&radii, &ball)?;
+    spec.sim.particles.friction.fill(m.friction);
+    spec.sim.params.local_damping = m.local_damping;
+    let kw = ball.stiffness.ball(0.5 * (sp.r_min + sp.r_max)).0;
+    for w in &mut spec.sim.walls {
+        w.kn = kw;
+    }
+    spec.sim.force_rebuild();
+    let servo_speed = 0.5;
+    let seat = Servo {
+        max_speed: servo_speed,
+        ..Servo::new(sp.seat_stress)
+    };
+    for w in &mut spec.sim.walls {
+        w.servo = Some(seat);
+    }
+    scale_density(&mut spec, p.scaled_dt)?;
+    cycle_to_equilibrium(&mut spec.sim, &crit)?;
+
+    // Bonds at the seating stress (spec §4.1 step 6).
+    let bonds = specimen::bond(
+        &mut spec,
+        &BondingParams {
+            fraction: m.bond_fraction,
+            multiplier_min: m.radius_multiplier_min,
+            multiplier_max: m.radius_multiplier_max,
+            material: m.bond(),
+            ..Default::default()
+        },
+    )?;
+    scale_density(&mut spec, p.scaled_dt)?;
+
+    // Confinement or release.
+    let r_seated = cylinder_radius(&spec);
+    let porosity = spec.porosity();
+    let confined = p.confining > 0.0;
+    if confined {
+        specimen::load(
+            &mut spec,
+            &Loading::Cylinder {
+                radial: p.confining,
+                axial: Some(p.confining),
+            },
+            servo_speed,
+            &crit,
+        )?;
+    } else {
+        let w = &mut spec.sim.walls[0];
+        w.servo = None;
+        w.velocity = 0.0;
+        w.shape = WallShape::Cylinder {
+            axis: DVec2::ZERO,
+            radius: 3.0 * r_seated,
+            inside: true,
+        };
+        for w in &mut spec.sim.walls[1..3] {
+            w.servo = None;
+            w.velocity = 0.0;
+        }
+        spec.sim.force_rebuild();
+        cycle_to_equilibrium(&mut spec.sim, &crit)?;
+    }
+
+    // Axial loading, strain controlled.
+    scale_density(&mut spec, p.scaled_dt)?;
+    let dt = spec.sim.dt;
+    let h0 = plane_gap(&spec.sim.walls[1], &spec.sim.walls[2]);
+    let r0 = if confined {
+        cylinder_radius(&spec)
+    } else {
+        r_seated
+    };
+    let area = std::f64::consts::PI * r0 * r0;
+    let speed = 0.5 * p.strain_rate * h0;
+    for w in &mut spec.sim.walls[1..3] {
+        w.servo = None;
+        w.velocity = speed;
+    }
+    let broken_before = spec.sim.broken[0] + spec.sim.broken[1];
+    let pos0 = spec.sim.particles.pos.clone();
+    let core = core_balls(&spec, &pos0, r0, sp.r_max);
+    let per_sample = ((p.sample_strain / (p.strain_rate * dt)).round() as u64).max(1);
+    let rescale_every = 200u64;
+    let mut curve = vec![sample(&spec, &pos0, &core, h0, r0, confined, 0, 0.0, 0.0)];
+    let (mut peak, mut peak_at) = (f64::NEG_INFINITY, 0usize);
+    let mut steps = 0u64;
+    let stopped_by;
+    loop {
+        let (mut fsum, mut ssum) = (0.0, 0.0);
+        for _ in 0..per_sample {
+            spec.sim.step()?;
+            steps += 1;
+            let w = &spec.sim.walls;
+            fsum += 0.5 * (w[1].normal_force + w[2].normal_force);
+            ssum += if confined { w[0].stress } else { 0.0 };
+            if steps.is_multiple_of(rescale_every) {
+                // New contacts near the platens stiffen balls: keep every one stable.
+                scale_density(&mut spec, dt)?;
+            }
+        }
+        let n = per_sample as f64;
+        let s = sample(
+            &spec,
+            &pos0,
+            &core,
+            h0,
+            r0,
+            confined,
+            steps,
+            fsum / n / area,
+            ssum / n,
+        );
+        curve.push(s);
+        let d = s.deviator();
+        if d > peak {
+            peak = d;
+            peak_at = curve.len() - 1;
+        }
+        if s.axial_strain >= p.strain_cap {
+            stopped_by = "strain cap";
+            break;
+        }
+        if peak > 0.0 && d < p.stop_fraction * peak && curve.len() > peak_at + 2 {
+            stopped_by = "post-peak drop";
+            break;
+        }
+    }
+    let pk = curve[peak_at];
+    let (e, nu) = elastic_at_half_peak(&curve, peak_at);
+    let last = curve.last().copied().unwrap_or(pk);
+    Ok(TestResult {
+        confining_mpa: p.confining / MPA,
+        peak_stress_mpa: pk.axial_stress / MPA,
+        peak_deviator_mpa: pk.deviator() / MPA,
+        lateral_stress_at_peak_mpa: pk.lateral_stress / MPA,
+        axial_strain_at_peak: pk.axial_strain,
+        youngs_modulus_gpa: e / GPA,
+        poisson_ratio: nu,
+        bonds_installed: bonds,
+        bonds_broken_tension: last.broken_tension,
+        bonds_broken_shear: last.broken_shear,
+        bonds_broken_before_loading: broken_before,
+        balls: spec.sim.particles.len(),
+        specimen_radius_mm: r0 * 1e3,
+        specimen_height_mm: h0 * 1e3,
+        porosity,
+        strain_rate: p.strain_rate,
+        strain_per_step: p.strain_rate * dt,
+        loading_steps: steps,
+        stopped_by: stopped_by.to_string(),
+        seed: sp.seed,
+        curve,
+    })
+}
+
+/// Density scaling (spec §3) with a floor: `Simulation::scale_density` gives a ball held
+/// only by a tiny bond (λ̄ near 1e-3) a tiny mass, which the next contact to form makes
+/// unstable; here no ball is lighter than `kn_i Δt²/f²` (its own spring, the floor the
+/// engine uses for a free ball), and the inertia not below `2/5 m R²`.
+fn scale_density(spec: &mut Specimen, dt: f64) -> Result<(), LabError> {
+    spec.sim.scale_density(dt)?;
+    let f = spec.sim.params.timestep_safety;
+    let s = dt * dt / (f * f);
+    let p = &mut spec.sim.particles;
+    for i in 0..p.len() {
+        p.mass[i] = p.mass[i].max(p.kn[i] * s);
+        p.inertia[i] = p.inertia[i].max(0.4 * p.mass[i] * p.radius[i] * p.radius[i]);
+    }
+    Ok(())
+}
+
+/// Radial strain (compression positive) from the best-fit displacement gradient of the
+/// core balls `core` (indices): `L = (Σ ũ⊗x̃)(Σ x̃⊗x̃)⁻¹` (spec §5's fit, on displacements),
+/// εr = −(L_xx + L_yy)/2. The core excludes the surface layer, whose unbonded balls with
+/// no contact left drift away undamped once the cylinder wall is gone.
+fn radial_strain_fit(pos0: &[DVec3], pos: &[DVec3], core: &[usize]) -> f64 {
+    let n = core.len();
+    if n < 4 {
+        return 0.0;
+    }
+    let inv = 1.0 / n as f64;
+    let x_mean = core.iter().map(|&i| pos0[i]).sum::<DVec3>() * inv;
+    let u_mean = core.iter().map(|&i| pos[i] - pos0[i]).sum::<DVec3>() * inv;
+    let (mut a, mut b) = (DMat3::ZERO, DMat3::ZERO);
+    for &i in core {
+        let x = pos0[i] - x_mean;
+        let u = pos[i] - pos0[i] - u_mean;
+        // outer(p, q) has column j equal to p q_j.
+        a += DMat3::from_cols(u * x.x, u * x.y, u * x.z);
+        b += DMat3::from_cols(x * x.x, x * x.y, x * x.z);
+    }
+    if b.determinant().abs() < 1e-30 {
+        return 0.0;
+    }
+    let l = a * b.inverse();
+    -0.5 * (l.x_axis.x + l.y_axis.y)
+}
+
+/// Balls more than `2 r_max` inside the seated radius and clear of both platens (for a
+/// specimen too small to have 20 such balls, the inner half of the radius and height).
+fn core_balls(spec: &Specimen, pos0: &[DVec3], r0: f64, r_max: f64) -> Vec<usize> {
+    let w = &spec.sim.walls;
+    let (z0, z1) = match (w[1].shape, w[2].shape) {
+        (WallShape::Plane { point: a, .. }, WallShape::Plane { point: b, .. }) => (a.z, b.z),
+        _ => (f64::NEG_INFINITY, f64::INFINITY),
+    };
+    let pick = |dr: f64, dz: f64| -> Vec<usize> {
+        (0..pos0.len())
+            .filter(|&i| {
+                let x = pos0[i];
+                x.x.hypot(x.y) < r0 - dr && x.z > z0 + dz && x.z < z1 - dz
+            })
+            .collect()
+    };
+    let c = pick(2.0 * r_max, 2.0 * r_max);
+    if c.len() >= 20 {
+        c
+    } else {
+        pick(0.5 * r0, 0.25 * (z1 - z0))
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn sample(
+    spec: &Specimen,
+    pos0: &[DVec3],
+    core: &[usize],
+    h0: f64,
+    r0: f64,
+    confined: bool,
+    step: u64,
+    axial_stress: f64,
+    lateral_stress: f64,
+) -> Sample {
+    let w = &spec.sim.walls;
+    let ea = (h0 - plane_gap(&w[1], &w[2])) / h0;
+    let er_balls = radial_strain_fit(pos0, &spec.sim.particles.pos, core);
+    let er = if confined {
+        (r0 - cylinder_radius(spec)) / r0
+    } else {
+        er_balls
+    };
+    Sample {
+        step,
+        axial_strain: ea,
+        radial_strain: er,
+        radial_strain_balls: er_balls,
+        volumetric_strain: ea + 2.0 * er,
+        axial_stress,
+        lateral_stress,
+        broken_tension: spec.sim.broken[0],
+        broken_shear: spec.sim.broken[1],
+    }
+}
+
+/// Secant E and ν from the first point to where the deviator first reaches 50 % of the
+/// peak (linear interpolation between the two bracketing points).
+fn elastic_at_half_peak(curve: &[Sample], peak_at: usize) -> (f64, f64) {
+    let s0 = curve[0];
+    let d0 = s0.deviator();
+    let half = 0.5 * curve[peak_at].deviator();
+    let Some(k) = (1..=peak_at).find(|&k| curve[k].deviator() >= half) else {
+        return (f64::NAN, f64::NAN);
+    };
+    let (a, b) = (curve[k - 1], curve[k]);
+    let t = if b.deviator() > a.deviator() {
+        ((half - a.deviator()) / (b.deviator() - a.deviator())).clamp(0.0, 1.0)
+    } else {
+        1.0
+    };
+    let ea = a.axial_strain + t * (b.axial_strain - a.axial_strain);
+    let er = a.radial_strain_balls + t * (b.radial_strain_balls - a.radial_strain_balls);
+    let dea = ea - s0.axial_strain;
+    if dea <= 0.0 {
+        return (f64::NAN, f64::NAN);
+    }
+    ((half - d0) / dea, -(er - s0.radial_strain_balls) / dea)
+}
