@@ -1,0 +1,214 @@
+//! The virtual laboratory (issue 5), on `--small` specimens (R = 6 mm, h = 12 mm, ~260
+//! balls) so that the file runs in about a minute on two cores.
+
+use sanding::lab::*;
+
+fn quiet() {
+    std::env::set_var("SANDING_QUIET", "1");
+}
+
+fn small(material: Material) -> TestParams {
+    TestParams {
+        material,
+        specimen: SpecimenParams::small(),
+        ..TestParams::default()
+    }
+}
+
+/// A bond-controlled material for the tests that need the strength to follow the bonds:
+/// every contact bonded (P&C 2004's usual setting) with a quarter of Table 2's strengths
+/// (σ̄_c = 100, τ̄_c = 225 MPa). With Table 2's 30 % the bond network of a small specimen
+/// barely percolates and its strength is frictional (see the README section).
+fn bonded_all() -> Material {
+    Material {
+        bond_fraction: 1.0,
+        ..Material::default()
+    }
+    .with_strength_scale(0.25)
+}
+
+/// Peak stress rises with confinement (Table 2 properties, one packing, σ3 = 0, 2, 5 MPa).
+#[test]
+fn peak_rises_with_confinement() {
+    quiet();
+    let base = small(Material::default());
+    let env = envelope(&base, &[0.0, 2e6, 5e6]).unwrap();
+    let peaks: Vec<f64> = env.tests.iter().map(|t| t.peak_stress_mpa).collect();
+    assert!(peaks[0] < peaks[1] && peaks[1] < peaks[2], "{peaks:?}");
+    for t in &env.tests[1..] {
+        assert!(
+            (t.lateral_stress_at_peak_mpa - t.confining_mpa).abs() < 0.05 * t.confining_mpa,
+            "servo σ3 {} vs {}",
+            t.lateral_stress_at_peak_mpa,
+            t.confining_mpa
+        );
+    }
+    assert!(env.fit.is_some());
+}
+
+/// An unbonded specimen's UCS is near zero: below 10 % of the same packing bonded with
+/// Table 2's properties (and below 0.1 MPa).
+#[test]
+fn unbonded_ucs_near_zero() {
+    quiet();
+    let prep = prepare(&SpecimenParams::small()).unwrap();
+    let bonded = compression_test_on(&prep, &small(Material::default())).unwrap();
+    let loose = compression_test_on(
+        &prep,
+        &small(Material {
+            bond_fraction: 0.0,
+            ..Material::default()
+        }),
+    )
+    .unwrap();
+    assert_eq!(loose.bonds_installed, 0);
+    assert!(bonded.peak_stress_mpa > 0.0);
+    assert!(
+        loose.peak_stress_mpa < 0.1 * bonded.peak_stress_mpa && loose.peak_stress_mpa < 0.1,
+        "unbonded {} vs bonded {} MPa",
+        loose.peak_stress_mpa,
+        bonded.peak_stress_mpa
+    );
+}
+
+/// Doubling both bond strengths gives a clearly stronger specimen (UCS × > 1.5) on the
+/// bond-controlled material.
+#[test]
+fn doubled_bond_strength_is_stronger() {
+    quiet();
+    let prep = prepare(&SpecimenParams::small()).unwrap();
+    let weak = compression_test_on(&prep, &small(bonded_all())).unwrap();
+    let strong = compression_test_on(&prep, &small(bonded_all().with_strength_scale(2.0))).unwrap();
+    assert!(
+        strong.peak_stress_mpa > 1.5 * weak.peak_stress_mpa,
+        "{} vs {} MPa",
+        strong.peak_stress_mpa,
+        weak.peak_stress_mpa
+    );
+    assert!(weak.bonds_broken_tension + weak.bonds_broken_shear > 0);
+}
+
+/// Quasi-static: halving the default strain rate changes the peak by less than 2 %.
+#[test]
+fn halving_the_strain_rate_changes_peak_little() {
+    quiet();
+    let prep = prepare(&SpecimenParams::small()).unwrap();
+    let p = small(bonded_all());
+    let a = compression_test_on(&prep, &p).unwrap();
+    let b = compression_test_on(
+        &prep,
+        &TestParams {
+            strain_rate: 0.5 * p.strain_rate,
+            ..p
+        },
+    )
+    .unwrap();
+    let d = (a.peak_stress_mpa - b.peak_stress_mpa).abs() / b.peak_stress_mpa;
+    assert!(
+        d < 0.02,
+        "peak {} vs {} MPa ({:.2} %)",
+        a.peak_stress_mpa,
+        b.peak_stress_mpa,
+        100.0 * d
+    );
+}
+
+/// Two runs of the binary with the same arguments print identical JSON with the keys the
+/// issue asks for.
+#[test]
+fn identical_runs_identical_json() {
+    let run = || {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_sanding"))
+            .args(["lab", "triaxial", "--confining", "2", "--small", "--json"])
+            .env("SANDING_QUIET", "1")
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        String::from_utf8(out.stdout).unwrap()
+    };
+    let (a, b) = (run(), run());
+    assert_eq!(a, b);
+    let v: serde_json::Value = serde_json::from_str(&a).unwrap();
+    for k in [
+        "peak_stress_mpa",
+        "youngs_modulus_gpa",
+        "poisson_ratio",
+        "bonds_broken_tension",
+        "bonds_broken_shear",
+    ] {
+        assert!(v.get(k).is_some(), "missing {k}");
+    }
+}
+
+/// `calibrate` recovers a known micro-property within 10 %: the UCS target comes from a
+/// small test on the bond-controlled material, and the search starts from σ̄_c × 0.7 with
+/// everything else at the truth. (Searching E_c-with-Ē_c and σ̄_c together from E and UCS
+/// on this 260-ball specimen converged to residuals below 0.1 % at moduli 7.8 % and σ̄_c
+/// 13.7 % off the truth: at this size two materials can give the same E and UCS; see the
+/// README section.)
+#[test]
+fn calibrate_recovers_known_properties() {
+    quiet();
+    let truth = bonded_all();
+    let t = compression_test(&small(truth)).unwrap();
+    let start = Material {
+        bond_tensile_strength: 0.7 * truth.bond_tensile_strength,
+        ..truth
+    };
+    let cp = CalibrateParams {
+        base: small(start),
+        targets: Targets {
+            youngs_modulus: None,
+            poisson_ratio: None,
+            ucs: Some(t.peak_stress_mpa * 1e6),
+            cohesion: None,
+            friction_angle_deg: None,
+            weights: [1.0; 5],
+        },
+        params: vec![CalParam::TensileStrength],
+        confinements: vec![],
+        max_evals: 10,
+        tolerance: 0.01,
+    };
+    let cal = calibrate(&cp).unwrap();
+    let m = cal.material;
+    let s = m.bond_tensile_strength / truth.bond_tensile_strength - 1.0;
+    assert!(
+        s.abs() < 0.10,
+        "σ̄_c off by {:.1} % after {} evaluations: {:?}",
+        100.0 * s,
+        cal.evaluations.len(),
+        cal.residuals
+    );
+    for r in &cal.residuals {
+        assert!(r.relative.abs() < 0.02, "{r:?}");
+    }
+    // The fragment carries exactly the scenario keys and reads back.
+    let toml = m.to_toml();
+    for key in [
+        "density_kg_m3",
+        "contact_modulus_gpa",
+        "stiffness_ratio",
+        "friction",
+        "bond_modulus_gpa",
+        "bond_stiffness_ratio",
+        "bond_tensile_strength_mpa",
+        "bond_shear_strength_mpa",
+        "bond_fraction",
+        "radius_multiplier_min",
+        "radius_multiplier_max",
+        "local_damping",
+    ] {
+        assert!(
+            toml.contains(&format!("\n{key} = ")),
+            "{key} missing:\n{toml}"
+        );
+    }
+    let back = Material::from_toml(&toml, &Material::default()).unwrap();
+    assert!((back.contact_modulus / m.contact_modulus - 1.0).abs() < 1e-12);
+    assert!((back.bond_tensile_strength / m.bond_tensile_strength - 1.0).abs() < 1e-12);
+}
