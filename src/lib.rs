@@ -18,6 +18,7 @@ pub mod fsutil;
 pub mod lab;
 pub mod measure;
 pub mod output;
+pub mod reproduce;
 pub mod scenario;
 pub mod specimen;
 pub mod units;

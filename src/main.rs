@@ -21,6 +21,8 @@ enum Command {
     Check(cli::run::CheckArgs),
     /// List the built-in presets or print one as TOML.
     Preset(cli::run::PresetArgs),
+    /// Run the paper's cases and write a report (--quick for reduced versions).
+    Reproduce(cli::reproduce::ReproduceArgs),
     /// Re-draw every figure of a run folder from its data.
     Plot(cli::run::PlotArgs),
     /// Time DEM stepping on a dense packing (linear and bonded cases).
@@ -40,6 +42,7 @@ fn main() {
         Command::Check(a) => cli::run::check(a),
         Command::Preset(a) => cli::run::preset_cmd(a),
         Command::Plot(a) => cli::run::plot(a),
+        Command::Reproduce(a) => cli::reproduce::run(a),
         Command::Bench(a) => cli::bench::run(a),
         Command::Analytical(a) => cli::analytical::run(a),
         Command::Lab(a) => cli::lab::run(*a),

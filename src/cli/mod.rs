@@ -2,4 +2,5 @@
 pub mod analytical;
 pub mod bench;
 pub mod lab;
+pub mod reproduce;
 pub mod run;

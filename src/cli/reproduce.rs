@@ -1,0 +1,47 @@
+//! `sanding reproduce` (issue 10).
+use std::path::PathBuf;
+
+use clap::Args;
+
+/// Run the paper's cases and write a report putting the paper's claims next to ours.
+///
+/// Each case runs into OUT/CASE/ from its preset; a case already finished there is not run
+/// again, so cases run at different times merge into one OUT/report.md. Full runs use the
+/// paper's specimens and times and take hours; --quick runs reduced, clearly labelled
+/// versions in minutes.
+#[derive(Debug, Args)]
+pub struct ReproduceArgs {
+    /// Reduced versions (small specimens, few iterations).
+    #[arg(long)]
+    quick: bool,
+    /// Output folder.
+    #[arg(long, default_value = "reproduction")]
+    out: PathBuf,
+    /// Only this case (a preset name, e.g. twc-dry).
+    #[arg(long)]
+    case: Option<String>,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Only re-write report.md from the finished cases.
+    #[arg(long)]
+    report_only: bool,
+}
+
+pub fn run(a: ReproduceArgs) -> anyhow::Result<()> {
+    if a.report_only {
+        let text = sanding::reproduce::report_text(&a.out, a.quick);
+        let p = a.out.join("report.md");
+        sanding::fsutil::write_atomic(&p, text.as_bytes())?;
+        println!("{}", p.display());
+        return Ok(());
+    }
+    sanding::scenario::run::install_interrupt_handler();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(a.threads.unwrap_or(0))
+        .build()?;
+    let report =
+        pool.install(|| sanding::reproduce::reproduce(&a.out, a.quick, a.case.as_deref()))?;
+    println!("{}", report.display());
+    Ok(())
+}
