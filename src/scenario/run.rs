@@ -16,7 +16,7 @@ use crate::coupling::{Coupled, CouplingState};
 use crate::dem::BreakMode;
 use crate::fsutil::write_atomic;
 use crate::measure::{
-    cylindrical_components, MeasureOptions, MeasureSet, MeasureSphere, ParticleView,
+    cylindrical_components, FlowDomain, MeasureOptions, MeasureSet, MeasureSphere, ParticleView,
 };
 use crate::output::breakout::{compute, BreakoutRow, HoleFrame, MetricsInput, OnsetCriterion};
 use crate::output::plot::{draw_all, RunFigures};
@@ -610,7 +610,20 @@ fn rings(
             });
         }
     }
-    let set = MeasureSet::new(spheres.clone(), MeasureOptions::default());
+    // Spheres of the first rings reach into the empty hole; their porosity (and so the
+    // (1 − n) factor of the stress) is measured on the sphere ∩ rock (spec §5 "near-wall
+    // bias", option `clip_to_flow_domain`).
+    let opts = MeasureOptions {
+        clip_to_flow_domain: Some(FlowDomain {
+            axis: spec.axis,
+            r_inner: hole,
+            r_outer: f64::INFINITY,
+            z_min: f64::NEG_INFINITY,
+            z_max: f64::INFINITY,
+        }),
+        ..MeasureOptions::default()
+    };
+    let set = MeasureSet::new(spheres.clone(), opts);
     let p = &spec.sim.particles;
     let view = ParticleView {
         pos: &p.pos,
