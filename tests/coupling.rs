@@ -255,3 +255,32 @@ fn sanded_ring_raises_flow_rate_as_two_zone_estimate() {
         "steady {steady} vs two-zone {est}"
     );
 }
+
+/// Seepage forces are re-evaluated for every ball that moved more than 1 % of its radius:
+/// the forces the balls carry stay within 1 % (RMS over the balls) of an exact evaluation at
+/// their current positions, including grains that moved several radii.
+#[test]
+fn cached_seepage_forces_match_exact_evaluation() {
+    let mut c = Coupled::new(prepared().clone(), params(), schedule(8.0 * MPA, 100)).unwrap();
+    c.iterate().unwrap();
+    c.iterate().unwrap();
+    let p = &c.spec.sim.particles;
+    let mut exact = vec![glam::DVec3::ZERO; p.len()];
+    sanding::flow::seepage_forces(
+        &c.grid,
+        &c.field,
+        &p.pos,
+        &p.radius,
+        c.state.params.seepage_scale,
+        &mut exact,
+    )
+    .unwrap();
+    let (mut num, mut den) = (0.0, 0.0);
+    for (f, e) in p.body_force.iter().zip(&exact) {
+        num += (*f - *e).length_squared();
+        den += e.length_squared();
+    }
+    let rms = (num / den).sqrt();
+    eprintln!("cached vs exact seepage forces: relative RMS {rms:.2e}");
+    assert!(den > 0.0 && rms < 0.01, "relative RMS {rms}");
+}

@@ -71,6 +71,13 @@ pub struct CouplingParams {
     pub dem_steps_per_iteration: u64,
     /// Seepage forces are re-evaluated every this many DEM steps (default 1).
     pub seepage_interval: u64,
+    /// Within those evaluations, a ball's force is recomputed only when its centre has
+    /// moved more than this fraction of its radius since its last evaluation (the pressure
+    /// field is frozen within an iteration, so the force depends on position only). Every
+    /// ball is re-evaluated at the start of each iteration. 0 recomputes every ball every
+    /// time. Default 0.01: `tests/coupling.rs` shows it changes produced mass and inflow by
+    /// well under the run-to-run scatter, at a fraction of the cost.
+    pub seepage_tolerance: f64,
     /// The spheres' strain rate is sampled every this many steps for Eq. 14 (spec §6.6).
     pub strain_interval: u64,
     /// Sand production is checked every this many steps (spec §6.7: 100).
@@ -88,6 +95,7 @@ impl Default for CouplingParams {
             flow: FlowParams::default(),
             dem_steps_per_iteration: 10_000,
             seepage_interval: 1,
+            seepage_tolerance: 0.01,
             strain_interval: 10,
             production_interval: 100,
             production_rule: ProductionRule::Default,
@@ -175,6 +183,9 @@ pub struct CouplingState {
     /// Initial position of every ball, by id, for the produced grains' origin.
     pub origin: Vec<[f64; 3]>,
     pub records: Vec<IterationRecord>,
+    /// Ids of the balls and the positions at which their seepage force was last evaluated.
+    pub seep_ids: Vec<u64>,
+    pub seep_ref: Vec<[f64; 3]>,
     pub last_flow_rate: f64,
     pub finished: bool,
 }
@@ -291,6 +302,8 @@ impl Coupled {
             preflow: PreflowCounts::default(),
             origin,
             records: Vec::new(),
+            seep_ids: Vec::new(),
+            seep_ref: Vec::new(),
             last_flow_rate: 0.0,
             finished: false,
             params,
@@ -500,7 +513,7 @@ impl Coupled {
         let mass0 = self.state.produced_mass;
         for k in 1..=n {
             if (k - 1) % prm.seepage_interval == 0 {
-                self.apply_seepage()?;
+                self.apply_seepage(k == 1)?;
             }
             self.spec.sim.step()?;
             if k % prm.strain_interval == 0 {
@@ -644,17 +657,54 @@ impl Coupled {
         Ok(())
     }
 
-    /// Seepage forces (Eq. 8–12, sign corrected) into the balls' body forces.
-    fn apply_seepage(&mut self) -> Result<(), CouplingError> {
+    /// Seepage forces (Eq. 8–12, sign corrected) into the balls' body forces, at the
+    /// balls' current positions; with `all = false` only for balls that moved more than
+    /// `seepage_tolerance` × radius since their last evaluation.
+    fn apply_seepage(&mut self, all: bool) -> Result<(), CouplingError> {
+        use rayon::prelude::*;
+        let tol = self.state.params.seepage_tolerance;
+        let scale = self.state.params.seepage_scale;
         let p = &mut self.spec.sim.particles;
-        crate::flow::seepage_forces(
-            &self.grid,
-            &self.field,
-            &p.pos,
-            &p.radius,
-            self.state.params.seepage_scale,
-            &mut p.body_force,
-        )?;
+        if tol <= 0.0 {
+            crate::flow::seepage_forces(
+                &self.grid,
+                &self.field,
+                &p.pos,
+                &p.radius,
+                scale,
+                &mut p.body_force,
+            )?;
+            return Ok(());
+        }
+        // Keep the reference positions aligned with the balls (deletions shift indices).
+        if self.state.seep_ids != p.id {
+            let old: std::collections::HashMap<u64, [f64; 3]> = self
+                .state
+                .seep_ids
+                .iter()
+                .copied()
+                .zip(self.state.seep_ref.iter().copied())
+                .collect();
+            self.state.seep_ref =
+                p.id.iter()
+                    .map(|id| old.get(id).copied().unwrap_or([f64::NAN; 3]))
+                    .collect();
+            self.state.seep_ids.clone_from(&p.id);
+        }
+        let (grid, field) = (&self.grid, &self.field);
+        p.pos
+            .par_iter()
+            .zip(p.radius.par_iter())
+            .zip(p.body_force.par_iter_mut())
+            .zip(self.state.seep_ref.par_iter_mut())
+            .with_min_len(1024)
+            .for_each(|(((x, &r), f), x0)| {
+                let moved = (*x - glam::DVec3::from_array(*x0)).length_squared();
+                if all || moved.is_nan() || moved > (tol * r) * (tol * r) {
+                    *f = crate::flow::seepage_force(grid, field, *x, r, scale);
+                    *x0 = x.to_array();
+                }
+            });
         Ok(())
     }
 

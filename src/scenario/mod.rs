@@ -239,6 +239,8 @@ pub struct FlowSection {
     pub p_inner_mpa: f64,
     pub dem_steps_per_iteration: u64,
     pub seepage_interval: u64,
+    /// Recompute a ball's seepage force once it moved this fraction of its radius (0: always).
+    pub seepage_tolerance: f64,
     pub porosity_rate_source: PorosityRateSource,
     pub seepage_scale: SeepageScale,
     pub production_rule: ProductionRule,
@@ -268,6 +270,7 @@ impl Default for FlowSection {
             p_inner_mpa: 0.0,
             dem_steps_per_iteration: 10_000,
             seepage_interval: 1,
+            seepage_tolerance: 0.01,
             porosity_rate_source: PorosityRateSource::DeformationOnly,
             seepage_scale: SeepageScale::Paper,
             production_rule: ProductionRule::Default,
@@ -553,6 +556,15 @@ impl Scenario {
             if f.nr == 0 || f.nz == 0 || f.ntheta < 3 {
                 return Err(bad("flow.nr", "grid counts: nr >= 1, ntheta >= 3, nz >= 1"));
             }
+            if !(0.0..=1.0).contains(&f.seepage_tolerance) {
+                return Err(bad(
+                    "flow.seepage_tolerance",
+                    format!(
+                        "must be in [0, 1] (a fraction of the ball radius), got {}",
+                        f.seepage_tolerance
+                    ),
+                ));
+            }
             if f.dem_steps_per_iteration == 0 {
                 return Err(bad("flow.dem_steps_per_iteration", "must be >= 1"));
             }
@@ -749,6 +761,7 @@ impl Scenario {
             },
             dem_steps_per_iteration: f.dem_steps_per_iteration,
             seepage_interval: f.seepage_interval,
+            seepage_tolerance: f.seepage_tolerance,
             production_rule: f.production_rule,
             seepage_scale: f.seepage_scale,
             permeability: PermeabilityParams {
