@@ -284,3 +284,95 @@ fn cached_seepage_forces_match_exact_evaluation() {
     eprintln!("cached vs exact seepage forces: relative RMS {rms:.2e}");
     assert!(den > 0.0 && rms < 0.01, "relative RMS {rms}");
 }
+
+/// A load step ends at its steady state (counts, k and φ per block within 5 % and no sand
+/// for K = 3 consecutive iterations) long before its time limit, and the schedule moves on.
+/// A stable specimen is used: Table 2 bonds, 2 MPa, no flow in the first step.
+#[test]
+fn steady_state_ends_a_load_step() {
+    std::env::set_var("SANDING_QUIET", "1");
+    let g = GenerationParams {
+        shape: ShapeParams::Box {
+            x: 0.04,
+            y: 0.04,
+            z: 0.010,
+        },
+        porosity: 0.40,
+        generation_friction: Some(0.3),
+        seed: 4,
+        criterion: EquilibriumCriterion {
+            max_steps: 20_000,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let mut s = generate(&g).unwrap();
+    bond(
+        &mut s,
+        &BondingParams {
+            fraction: 1.0,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let crit = EquilibriumCriterion {
+        max_steps: 20_000,
+        ..Default::default()
+    };
+    load(
+        &mut s,
+        &Loading::Box {
+            sigma: [2e6; 3],
+            vertical_fixed: true,
+        },
+        0.5,
+        &crit,
+    )
+    .unwrap();
+    drill(
+        &mut s,
+        &DrillParams {
+            radius: 6e-3,
+            stages: 3,
+            steps_per_stage: 300,
+            criterion: crit,
+        },
+    )
+    .unwrap();
+    let steps = vec![
+        LoadStep {
+            sigma: [2e6, 2e6],
+            p0: 0.0,
+            max_time: 1.0,
+            min_iterations: 1,
+        },
+        LoadStep {
+            sigma: [2e6, 2e6],
+            p0: 0.1 * MPA,
+            max_time: 1.0,
+            min_iterations: 1,
+        },
+    ];
+    let mut p = params();
+    p.flow.r_outer = 18e-3;
+    p.dem_steps_per_iteration = 500;
+    let mut c = Coupled::new(s, p, steps).unwrap();
+    c.run_dry(1000).unwrap();
+    let mut n = 0;
+    while c.state.load_step == 0 && n < 15 {
+        c.iterate().unwrap();
+        n += 1;
+    }
+    assert_eq!(
+        c.state.load_step, 1,
+        "still in the first step after {n} iterations"
+    );
+    // K = 3 consecutive steady comparisons need at least 4 iterations.
+    assert!(n >= 4, "ended after {n} iterations");
+    let t_step = c.state.load_step_start - c.state.flow_start_time;
+    assert!(
+        t_step < 0.01,
+        "ended by steady state at {t_step} s, not by the 1 s limit"
+    );
+    assert_eq!(c.field.p_outer, 0.1 * MPA, "the next step's P0 is applied");
+}
