@@ -10,28 +10,32 @@ use sanding::specimen::*;
 use sanding::units::{DARCY, MPA};
 use std::sync::OnceLock;
 
+/// Generation parameters of a small `edge` × `edge` × 10 mm test block.
+fn block(edge: f64, seed: u64) -> GenerationParams {
+    GenerationParams {
+        shape: ShapeParams::Box {
+            x: edge,
+            y: edge,
+            z: 0.010,
+        },
+        porosity: 0.40,
+        generation_friction: Some(0.3),
+        seed,
+        criterion: EquilibriumCriterion {
+            max_steps: 20_000,
+            ..Default::default()
+        },
+        ..Default::default()
+    }
+}
+
 /// A small bonded, loaded, drilled block shared by the tests (weak bonds so that the hole
 /// degrades at a modest stress).
 fn prepared() -> &'static Specimen {
     static S: OnceLock<Specimen> = OnceLock::new();
     S.get_or_init(|| {
         std::env::set_var("SANDING_QUIET", "1");
-        let g = GenerationParams {
-            shape: ShapeParams::Box {
-                x: 0.05,
-                y: 0.05,
-                z: 0.010,
-            },
-            porosity: 0.40,
-            generation_friction: Some(0.3),
-            seed: 21,
-            criterion: EquilibriumCriterion {
-                max_steps: 20_000,
-                ..Default::default()
-            },
-            ..Default::default()
-        };
-        let mut s = generate(&g).unwrap();
+        let mut s = generate(&block(0.05, 21)).unwrap();
         bond(
             &mut s,
             &BondingParams {
@@ -291,22 +295,7 @@ fn cached_seepage_forces_match_exact_evaluation() {
 #[test]
 fn steady_state_ends_a_load_step() {
     std::env::set_var("SANDING_QUIET", "1");
-    let g = GenerationParams {
-        shape: ShapeParams::Box {
-            x: 0.04,
-            y: 0.04,
-            z: 0.010,
-        },
-        porosity: 0.40,
-        generation_friction: Some(0.3),
-        seed: 4,
-        criterion: EquilibriumCriterion {
-            max_steps: 20_000,
-            ..Default::default()
-        },
-        ..Default::default()
-    };
-    let mut s = generate(&g).unwrap();
+    let mut s = generate(&block(0.04, 4)).unwrap();
     bond(
         &mut s,
         &BondingParams {

@@ -364,7 +364,7 @@ fn drive(
         let sps = (c.spec.sim.step - steps0) as f64 / tick.elapsed().as_secs_f64();
         last_ring = rings(&c.spec, scn, Some(&c), &mut extra);
         block_lines(&c, &mut extra);
-        breakout_line(scn, &c, last_ring.as_ref(), &mut extra);
+        breakout_line(&c, last_ring.as_ref(), &mut extra);
         let it = c.state.iteration;
         let every = scn.output.vtk_every;
         if (every > 0 && it % every == 0) || c.finished() {
@@ -708,13 +708,12 @@ fn count_per_block(c: &Coupled) -> Vec<u32> {
     n
 }
 
-fn hole_frame(scn: &Scenario, spec: &Specimen) -> HoleFrame {
-    let _ = scn;
+/// The hole as the metrics see it; σ'H acts on the x walls, so its azimuth is 0°.
+fn hole_frame(spec: &Specimen) -> HoleFrame {
     HoleFrame::new(spec.axis.to_array(), spec.hole_radius.unwrap_or(0.0), 0.0)
 }
 
 fn breakout_metrics(
-    scn: &Scenario,
     spec: &Specimen,
     c: Option<&Coupled>,
     ring: Option<&RingProfile>,
@@ -750,7 +749,7 @@ fn breakout_metrics(
         })
         .unwrap_or_default();
     compute(&MetricsInput {
-        hole: hole_frame(scn, spec),
+        hole: hole_frame(spec),
         breaks: &breaks,
         balls: &balls,
         ring,
@@ -759,8 +758,8 @@ fn breakout_metrics(
     })
 }
 
-fn breakout_line(scn: &Scenario, c: &Coupled, ring: Option<&RingProfile>, extra: &mut RunExtra) {
-    let m = breakout_metrics(scn, &c.spec, Some(c), ring);
+fn breakout_line(c: &Coupled, ring: Option<&RingProfile>, extra: &mut RunExtra) {
+    let m = breakout_metrics(&c.spec, Some(c), ring);
     let row = BreakoutRow::new(c.spec.sim.time, c.state.load_step as u32, &m);
     let o = |v: Option<f64>| v.map(fmt).unwrap_or_default();
     extra.breakout_lines.push(format!(
@@ -858,7 +857,7 @@ fn finish(
     ring: Option<&RingProfile>,
     log: &Log,
 ) -> Result<(), RunError> {
-    let m = breakout_metrics(scn, spec, c, ring);
+    let m = breakout_metrics(spec, c, ring);
     let mut v = serde_json::to_value(s).expect("summary serialises");
     let mv = serde_json::to_value(&m).expect("metrics serialise");
     if let (Some(o), Some(mo)) = (v.as_object_mut(), mv.as_object()) {
