@@ -23,6 +23,10 @@ pub struct ReproduceArgs {
     /// Worker threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
+    /// Run only this fraction (0, 1] of each load step's physical time: for full cases too long
+    /// for one session. The report labels it and estimates the whole length's run time.
+    #[arg(long)]
+    fraction: Option<f64>,
     /// Only re-write report.md from the finished cases.
     #[arg(long)]
     report_only: bool,
@@ -40,8 +44,12 @@ pub fn run(a: ReproduceArgs) -> anyhow::Result<()> {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(a.threads.unwrap_or(0))
         .build()?;
-    let report =
-        pool.install(|| sanding::reproduce::reproduce(&a.out, a.quick, a.case.as_deref()))?;
+    let opts = sanding::reproduce::ReproduceOptions {
+        quick: a.quick,
+        only: a.case,
+        fraction: a.fraction,
+    };
+    let report = pool.install(|| sanding::reproduce::reproduce(&a.out, &opts))?;
     println!("{}", report.display());
     Ok(())
 }

@@ -276,6 +276,29 @@ pub fn depth_ratio(depth: &[f64], hole: &HoleFrame) -> f64 {
     (d_small + f) / (d_big + f)
 }
 
+/// Broken bonds (tension + shear) in the two 90° quadrants centred on the σh axis and in the
+/// two centred on the σ_H axis, `(n_h, n_H)`: every crack falls in one of them (a crack at
+/// exactly 45° counts for σ_H). The "angular distribution of broken bonds" in two
+/// numbers: a V-shaped breakout along σh (paper Fig. 14c) puts most cracks in the σh
+/// quadrants, a uniform failed ring (Fig. 14a) splits them evenly.
+pub fn v_shape_counts(breaks: &[BreakPoint], hole: &HoleFrame) -> (usize, usize) {
+    let az_small = hole.sigma_h_max_azimuth_deg + 90.0;
+    let n_h = breaks
+        .iter()
+        .filter(|b| is_crack(b) && axis_distance(hole.polar(b.pos).1, az_small) < 45.0)
+        .count();
+    let n_all = breaks.iter().filter(|b| is_crack(b)).count();
+    (n_h, n_all - n_h)
+}
+
+/// `v_shape_ratio`: (n_h + 1)/(n_H + 1) from [`v_shape_counts`]. The +1 (add-one smoothing)
+/// keeps it finite and equal to 1 when nothing broke; about 1 for a uniform ring, clearly
+/// above 1 for a breakout along σh. Counts of several runs (seeds) are pooled before the
+/// ratio is taken (`sanding reproduce`), since cracks cluster and one run's split is noisy.
+pub fn v_shape_ratio(n_h: usize, n_big_h: usize) -> f64 {
+    (n_h as f64 + 1.0) / (n_big_h as f64 + 1.0)
+}
+
 /// An ellipse (mm, degrees).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct EllipseFit {
@@ -526,6 +549,15 @@ pub struct BreakoutMetrics {
     /// See [`depth_ratio`].
     #[serde(rename = "depth_ratio_h_H")]
     pub depth_ratio_h_big_h: f64,
+    /// Cracks in the σh quadrants ([`v_shape_counts`]).
+    #[serde(default)]
+    pub breaks_near_sigma_h: usize,
+    /// Cracks in the σ_H quadrants.
+    #[serde(default, rename = "breaks_near_sigma_H")]
+    pub breaks_near_sigma_big_h: usize,
+    /// See [`v_shape_ratio`].
+    #[serde(default)]
+    pub v_shape_ratio: f64,
     /// Ellipse fit of the cavity wall (paper conclusion 3).
     pub wellbore_ellipse: Option<EllipseFit>,
     /// See [`plastic_width_mm`].
@@ -575,11 +607,15 @@ pub fn compute(inp: &MetricsInput<'_>) -> BreakoutMetrics {
     let axis_n = breakout_axis_counts(inp.breaks, hole);
     let width_n = axis_n.and_then(|(a, _)| breakout_width_deg(&counts, a));
     let onset = sanding_onset(inp.series, &inp.onset);
+    let (n_h, n_big_h) = v_shape_counts(inp.breaks, hole);
     BreakoutMetrics {
         n_breaks: inp.breaks.iter().filter(|b| is_crack(b)).count(),
         failed_zone_depth_max_mm: depth.iter().cloned().fold(0.0, f64::max),
         failed_zone_depth_mean_mm: depth.iter().sum::<f64>() / N_SECTORS as f64,
         depth_ratio_h_big_h: depth_ratio(&depth, hole),
+        breaks_near_sigma_h: n_h,
+        breaks_near_sigma_big_h: n_big_h,
+        v_shape_ratio: v_shape_ratio(n_h, n_big_h),
         failed_zone_depth_mm: depth,
         angular_distribution: dist,
         breakout_azimuth_deg: axis.map(|a| a.0),

@@ -7,10 +7,10 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use crate::analytical::{OuterStress, RisnesInput};
+use crate::analytical::{KirschInput, OuterStress, RisnesInput};
 use crate::scenario::presets::preset;
 use crate::scenario::run::{run, RunError, RunOptions};
-use crate::scenario::{Scenario, ShapeKind};
+use crate::scenario::{Scenario, ShapeKind, Sweep};
 
 /// The cases of the paper, in the report's order: (preset, figure, the paper's claim).
 pub const CASES: &[(&str, &str, &str)] = &[
@@ -26,12 +26,32 @@ pub const CASES: &[(&str, &str, &str)] = &[
     ("sens-sphere-size", "§4.2", "results need ≥ 6 balls per sphere; 1.6 × block length adopted"),
 ];
 
-/// The reduced version of a case for `--quick`: a smaller specimen (40 × 40 × 10 mm block,
-/// R 30 × 8 mm cylinder, 6 mm hole), a coarse grid with ≥ 6 balls per block, 1,500 DEM
-/// steps per iteration and at most a few iterations per load step. Same micro-properties.
+/// Seeds of the quick breakout cases (block-iso, block-aniso): cracks cluster, so one
+/// specimen's split between the σh and σ_H quadrants is noisy; the report pools these.
+pub const QUICK_BREAKOUT_SEEDS: [i64; 2] = [1, 2];
+
+/// The reduced version of a case for `--quick`: smaller specimens (40 × 40 × 10 mm blocks
+/// with a 6 mm hole; 50 × 50 × 15 mm with the paper's 8 mm hole and two seeds for the
+/// breakout-shape cases block-iso and block-aniso; R 30 × 8 mm cylinders with a 6 mm hole),
+/// a coarse grid with ≥ 6 balls per block, the paper's drilling (10 stages × 2,000 steps),
+/// 1,500 DEM steps per iteration and at most a few iterations per load step. Same
+/// micro-properties.
 pub fn quick(mut s: Scenario) -> Scenario {
+    let breakout_case = matches!(s.run.name.as_str(), "block-iso" | "block-aniso");
     let sp = &mut s.specimen;
+    s.loading.hole_radius_mm = 6.0;
     match sp.shape {
+        ShapeKind::Box if breakout_case => {
+            sp.size_x_mm = 50.0;
+            sp.size_y_mm = 50.0;
+            sp.size_z_mm = 15.0;
+            s.flow.outer_radius_mm = 22.0;
+            s.loading.hole_radius_mm = 8.0;
+            s.sweep = Some(Sweep {
+                key: "run.seed".into(),
+                values: QUICK_BREAKOUT_SEEDS.iter().map(|&v| v.into()).collect(),
+            });
+        }
         ShapeKind::Box => {
             sp.size_x_mm = 40.0;
             sp.size_y_mm = 40.0;
@@ -45,9 +65,8 @@ pub fn quick(mut s: Scenario) -> Scenario {
         }
     }
     sp.generation_friction = Some(0.05);
-    s.loading.hole_radius_mm = 6.0;
-    s.loading.drill_stages = 5;
-    s.loading.drill_steps_per_stage = 400;
+    s.loading.drill_stages = 10;
+    s.loading.drill_steps_per_stage = 2000;
     s.loading.max_steps = 40_000;
     s.loading.preflow_steps = 500;
     s.flow.nr = 3;
@@ -71,9 +90,22 @@ pub fn quick(mut s: Scenario) -> Scenario {
     s
 }
 
+/// What `sanding reproduce` runs.
+#[derive(Debug, Clone, Default)]
+pub struct ReproduceOptions {
+    /// Reduced versions ([`quick`]).
+    pub quick: bool,
+    /// Only this case.
+    pub only: Option<String>,
+    /// Fraction (0, 1] of each load step's physical time (`max_time_s`) to run, for full cases
+    /// too long for one session (issue 10). The report labels the fraction and says what the
+    /// whole length would take at the measured speed. `None` = the paper's full time.
+    pub fraction: Option<f64>,
+}
+
 /// Runs the chosen cases into `out/CASE/` and writes `out/report.md`.
-pub fn reproduce(out: &Path, quick_mode: bool, only: Option<&str>) -> Result<PathBuf, RunError> {
-    if let Some(c) = only {
+pub fn reproduce(out: &Path, o: &ReproduceOptions) -> Result<PathBuf, RunError> {
+    if let Some(c) = &o.only {
         if !CASES.iter().any(|k| k.0 == c) {
             return Err(RunError::Refused(format!(
                 "no case {c:?}; cases: {}",
@@ -81,10 +113,17 @@ pub fn reproduce(out: &Path, quick_mode: bool, only: Option<&str>) -> Result<Pat
             )));
         }
     }
+    if let Some(f) = o.fraction {
+        if !(f > 0.0 && f <= 1.0) {
+            return Err(RunError::Refused(format!(
+                "--fraction {f}: must be in (0, 1]"
+            )));
+        }
+    }
     std::fs::create_dir_all(out)
         .map_err(|e| RunError::Refused(format!("{}: {e}", out.display())))?;
     for (name, _, _) in CASES {
-        if only.is_some_and(|c| c != *name) {
+        if o.only.as_deref().is_some_and(|c| c != *name) {
             continue;
         }
         let dir = out.join(name);
@@ -96,8 +135,15 @@ pub fn reproduce(out: &Path, quick_mode: bool, only: Option<&str>) -> Result<Pat
                 .map_err(|e| RunError::Refused(format!("{}: {e}", dir.display())))?;
         }
         let mut s = Scenario::from_toml(preset(name).expect("every case has a preset"))?;
-        if quick_mode {
+        if o.quick {
             s = quick(s);
+        }
+        let full_time: f64 = s.schedule.iter().map(|st| st.max_time_s).sum();
+        if let Some(f) = o.fraction.filter(|&f| f < 1.0) {
+            for st in &mut s.schedule {
+                st.max_time_s *= f;
+            }
+            s.run.name = format!("{} (fraction {f})", s.run.name);
         }
         let t = Instant::now();
         run(&s, &dir, &RunOptions::default())?;
@@ -105,9 +151,15 @@ pub fn reproduce(out: &Path, quick_mode: bool, only: Option<&str>) -> Result<Pat
             dir.join("run_time_s.txt"),
             format!("{:.1}\n", t.elapsed().as_secs_f64()),
         );
+        if let Some(f) = o.fraction.filter(|&f| f < 1.0) {
+            let _ = std::fs::write(
+                dir.join("fraction.json"),
+                format!("{{\"fraction\": {f}, \"full_time_s\": {full_time}}}\n"),
+            );
+        }
     }
     let report = out.join("report.md");
-    crate::fsutil::write_atomic(&report, report_text(out, quick_mode).as_bytes())
+    crate::fsutil::write_atomic(&report, report_text(out, o.quick).as_bytes())
         .map_err(|e| RunError::Refused(format!("{}: {e}", report.display())))?;
     Ok(report)
 }
@@ -123,6 +175,55 @@ fn sweep_done(dir: &Path) -> bool {
     !subs.is_empty() && subs.iter().all(|e| e.path().join("summary.json").exists())
 }
 
+/// The V-shape counts of a case pooled over its runs (a seed sweep, or one run):
+/// (cracks in the σh quadrants, cracks in the σ_H quadrants, (n_h + 1)/(n_H + 1)), see
+/// [`crate::output::breakout::v_shape_ratio`]. `None` until every run has finished.
+pub fn pooled_v_shape(dir: &Path) -> Option<(usize, usize, f64)> {
+    let mut dirs = vec![dir.to_path_buf()];
+    if !dir.join("summary.json").exists() {
+        let mut subs: Vec<PathBuf> = std::fs::read_dir(dir)
+            .ok()?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.is_dir())
+            .collect();
+        subs.sort();
+        dirs = subs;
+    }
+    let (mut h, mut big) = (0, 0);
+    for d in &dirs {
+        let v = summary(d)?;
+        h += v["breaks_near_sigma_h"].as_u64()? as usize;
+        big += v["breaks_near_sigma_H"].as_u64()? as usize;
+    }
+    (!dirs.is_empty()).then(|| (h, big, crate::output::breakout::v_shape_ratio(h, big)))
+}
+
+/// For a case run for a fraction of its physical time: the label and what the whole length
+/// would take at the flow phase's measured speed (steps per wall-clock second).
+fn fraction_line(dir: &Path, runs: &[(String, PathBuf)]) -> Option<String> {
+    let f: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("fraction.json")).ok()?).ok()?;
+    let (frac, full) = (f["fraction"].as_f64()?, f["full_time_s"].as_f64()?);
+    let (mut wall, mut steps, mut dt) = (0.0, 0.0, 0.0);
+    for (_, d) in runs {
+        let v = summary(d)?;
+        wall += v["flow_wall_time_s"].as_f64()?;
+        steps += v["flow_steps"].as_f64()?;
+        dt = v["dt_s"].as_f64()?;
+    }
+    let n = runs.len() as f64;
+    let sps = steps / wall.max(1e-9);
+    let full_steps = n * full / dt.max(1e-30);
+    Some(format!(
+        "**Fraction run: {frac}** of the paper's {full} s of flow per run ({:.4} s). At the measured \
+         {sps:.0} DEM steps/s of the coupled phase (Δt {dt:.2e} s), the whole length would take \
+         {:.1} h of flow ({:.2e} steps) for this case.",
+        frac * full,
+        full_steps / sps / 3600.0,
+        full_steps
+    ))
+}
+
 fn summary(dir: &Path) -> Option<serde_json::Value> {
     serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).ok()?).ok()
 }
@@ -134,8 +235,29 @@ fn num(v: &serde_json::Value, k: &str) -> String {
     }
 }
 
-/// Risnes plastic thickness (mm) for a TWC scenario, with both readings of the outer stress.
-fn risnes_thickness(s: &Scenario, p0: f64) -> (f64, f64) {
+/// The macro-properties Table 2's micro-properties actually give: the Mohr–Coulomb fit of the
+/// full-size virtual triaxial envelope (Ø 25 × 50 mm, σ3 = 0/5/10/20 MPa) committed in
+/// `docs/lab/envelope.json` (`sanding lab envelope --out docs/lab` regenerates it). Risnes
+/// with these is the like-for-like check of the DEM (same material); Risnes with Table 1's
+/// c = 4.3 MPa, φ = 46.5° is the paper's comparison.
+const TABLE2_ENVELOPE: &str = include_str!("../../docs/lab/envelope.json");
+
+/// (cohesion MPa, friction angle °) of [`TABLE2_ENVELOPE`].
+pub fn table2_strength() -> (f64, f64) {
+    let v: serde_json::Value =
+        serde_json::from_str(TABLE2_ENVELOPE).expect("docs/lab/envelope.json is valid JSON");
+    let f = &v["fit"];
+    (
+        f["cohesion_mpa"].as_f64().expect("fit.cohesion_mpa"),
+        f["friction_angle_deg"]
+            .as_f64()
+            .expect("fit.friction_angle_deg"),
+    )
+}
+
+/// Risnes plastic thickness (mm) for a TWC scenario, with both readings of the outer stress
+/// (effective, total), for the strength `(c MPa, φ °)`.
+pub fn risnes_thickness(s: &Scenario, p0: f64, strength: (f64, f64)) -> (f64, f64) {
     let th = |outer| {
         RisnesInput {
             sigma: s.loading.sigma_r_mpa * 1e6,
@@ -144,6 +266,8 @@ fn risnes_thickness(s: &Scenario, p0: f64) -> (f64, f64) {
             ri: s.loading.hole_radius_mm * 1e-3,
             ro: s.specimen.radius_mm * 1e-3,
             height: s.specimen.height_mm * 1e-3,
+            cohesion: strength.0 * 1e6,
+            friction_angle: strength.1.to_radians(),
             ..Default::default()
         }
         .solve()
@@ -152,6 +276,48 @@ fn risnes_thickness(s: &Scenario, p0: f64) -> (f64, f64) {
     };
     (th(OuterStress::Effective), th(OuterStress::Total))
 }
+
+/// The Kirsch (elastic) over-stress depth of a block case (spec §7.2–7.3), with Table 1's
+/// strength and with the DEM material's, for the case's σ'H, σ'h of the last load step.
+fn kirsch_line(s: &Scenario) -> String {
+    let last = s.schedule.last();
+    let sx = last
+        .and_then(|st| st.sigma_h_max_mpa)
+        .unwrap_or(s.loading.sigma_x_mpa);
+    let sy = last
+        .and_then(|st| st.sigma_h_min_mpa)
+        .unwrap_or(s.loading.sigma_y_mpa);
+    let (big, small) = (sx.max(sy), sx.min(sy));
+    let depth = |(c, phi): (f64, f64)| {
+        let k = KirschInput {
+            sigma_h_max: big * 1e6,
+            sigma_h_min: small * 1e6,
+            pw: 0.0,
+            a: s.loading.hole_radius_mm * 1e-3,
+            cohesion: c * 1e6,
+            friction_angle: phi.to_radians(),
+        };
+        let (theta, d) = k.max_overstressed_depth();
+        (d * 1e3, theta.to_degrees())
+    };
+    let (d1, t1) = depth(TABLE1_STRENGTH);
+    let (c2, phi2) = table2_strength();
+    let (d2, t2) = depth((c2, phi2));
+    let note = if big > small {
+        " The paper's \"7 mm analytical\" for 60/30 MPa cannot be obtained from the data it gives \
+         (spec §7.3); Table 1's α = 61.5° is not used."
+    } else {
+        ""
+    };
+    format!(
+        "Kirsch over-stress depth (elastic, σ'H {big} / σ'h {small} MPa, dry; spec §7.2–7.3): {d1:.2} mm at \
+         θ = {t1:.0}° from σ'H with Table 1's strength, {d2:.2} mm at θ = {t2:.0}° with the DEM material's \
+         c = {c2:.2} MPa, φ = {phi2:.1}°.{note}"
+    )
+}
+
+/// Table 1's strength (c MPa, φ °), as Risnes is given it in the paper.
+pub const TABLE1_STRENGTH: (f64, f64) = (4.3, 46.5);
 
 /// The report: for each case, the paper's claim, our numbers and figures, the run time.
 pub fn report_text(out: &Path, quick_mode: bool) -> String {
@@ -168,9 +334,19 @@ pub fn report_text(out: &Path, quick_mode: bool) -> String {
     if quick_mode {
         let _ = writeln!(
             r,
-            "These are **reduced** versions (`sanding reproduce --quick`): 40 × 40 × 10 mm blocks or R 30 × 8 mm \
-             cylinders with a 6 mm hole, a 3 × 8 × 1 grid, 1,500 DEM steps per iteration and a few iterations per \
-             load step. They check the chain and the direction of the effects, not the paper's numbers.\n"
+            "These are **reduced** versions (`sanding reproduce --quick`): 40 × 40 × 10 mm blocks with a 6 mm hole \
+             (50 × 50 × 15 mm with the paper's 8 mm hole and two seeds, pooled, for block-iso and block-aniso) or \
+             R 30 × 8 mm cylinders with a 6 mm hole, the paper's drilling (10 × 2,000 steps), a 3 × 8 × 1 grid, \
+             1,500 DEM steps per iteration and at most 0.45 ms of flow per load step. They check the chain and the \
+             direction of the effects, not the paper's numbers.\n"
+        );
+    } else {
+        let _ = writeln!(
+            r,
+            "The paper's specimens (120 × 120 × 15 mm blocks, R 80 × 15 mm cylinders, 8 mm hole, r = 0.4–1.3 mm, \
+             Table 2's micro-properties, 9 × 18 × 2 grid, 10,000 DEM steps per iteration). A case marked \
+             **Fraction run** ran that fraction of the paper's physical time (`--fraction`); its estimate of the \
+             whole length's run time is given under it. Cases marked _Not run_ have not been run at this size yet.\n"
         );
     }
     for (name, fig, claim) in CASES {
@@ -191,14 +367,14 @@ pub fn report_text(out: &Path, quick_mode: bool) -> String {
                 .collect(),
             _ => vec![(String::new(), dir.clone())],
         };
-        let _ = writeln!(r, "| run | produced g | pre-flow g | breaks T/S | failed-zone depth max mm | depth ratio h/H | plastic width mm | onset s |");
-        let _ = writeln!(r, "|---|---|---|---|---|---|---|---|");
+        let _ = writeln!(r, "| run | produced g | pre-flow g | breaks T/S (flow) | cracks σh/σH quadrants (V ratio) | failed-zone depth max mm | depth ratio h/H | plastic width mm | onset s |");
+        let _ = writeln!(r, "|---|---|---|---|---|---|---|---|---|");
         for (label, d) in &runs {
             match summary(d) {
                 Some(v) => {
                     let _ = writeln!(
                         r,
-                        "| {} | {} | {} | {}/{} | {} | {} | {} | {} |",
+                        "| {} | {} | {} | {}/{} | {}/{} ({}) | {} | {} | {} | {} |",
                         if label.is_empty() {
                             name.to_string()
                         } else {
@@ -208,6 +384,9 @@ pub fn report_text(out: &Path, quick_mode: bool) -> String {
                         num(&v, "produced_mass_preflow_g"),
                         v["bonds_broken_tension"],
                         v["bonds_broken_shear"],
+                        v["breaks_near_sigma_h"],
+                        v["breaks_near_sigma_H"],
+                        num(&v, "v_shape_ratio"),
                         num(&v, "failed_zone_depth_max_mm"),
                         num(&v, "depth_ratio_h_H"),
                         num(&v, "plastic_width_mm"),
@@ -215,17 +394,41 @@ pub fn report_text(out: &Path, quick_mode: bool) -> String {
                     );
                 }
                 None => {
-                    let _ = writeln!(r, "| {label} | not finished | | | | | | |");
+                    let _ = writeln!(r, "| {label} | not finished | | | | | | | |");
                 }
+            }
+        }
+        if s.specimen.shape == ShapeKind::Box && s.loading.hole_radius_mm > 0.0 {
+            let _ = writeln!(r, "\n{}", kirsch_line(&s));
+        }
+        if s.sweep.as_ref().is_some_and(|w| w.key == "run.seed") {
+            if let Some((h, big, ratio)) = pooled_v_shape(&dir) {
+                let _ = writeln!(
+                    r,
+                    "\nPooled over the {} seeds: {h} cracks in the σh quadrants, {big} in the σ_H quadrants, \
+                     V-shape ratio {ratio:.2} (1 = uniform ring; > 1 = breakout along σh).",
+                    runs.len()
+                );
             }
         }
         if s.specimen.shape == ShapeKind::Cylinder {
             let p0 = s.schedule.first().map_or(0.0, |x| x.p0_mpa);
-            let (e, t) = risnes_thickness(&s, if s.flow.enabled { p0 } else { 0.0 });
+            let p0 = if s.flow.enabled { p0 } else { 0.0 };
+            let (e, t) = risnes_thickness(&s, p0, TABLE1_STRENGTH);
+            let (c2, phi2) = table2_strength();
+            let (e2, t2) = risnes_thickness(&s, p0, (c2, phi2));
+            let dem = summary(&dir).and_then(|v| v["plastic_width_mm"].as_f64());
+            let ratio = |x: f64| dem.map_or("—".to_string(), |d| format!("{:.2}", d / x));
             let _ = writeln!(
                 r,
-                "\nRisnes for this geometry: plastic thickness {e:.2} mm (outer stress effective), {t:.2} mm (total). \
-                 DEM plastic width = radius of peak σθ on the rings − Ri (above)."
+                "\nRisnes for this geometry, plastic thickness (outer stress effective / total reading): \
+                 **{e:.2} / {t:.2} mm** with Table 1's c = 4.3 MPa, φ = 46.5° (the paper's comparison; \
+                 DEM/Risnes {}); **{e2:.2} / {t2:.2} mm** with the c = {c2:.2} MPa, φ = {phi2:.1}° that \
+                 Table 2's micro-properties give in the virtual triaxial tests (docs/lab/envelope.json; \
+                 the like-for-like check, DEM/Risnes {}). DEM plastic width = radius of peak σθ on the \
+                 rings − Ri (table above).",
+                ratio(e),
+                ratio(e2)
             );
         }
         let figs = if runs.len() == 1 {
@@ -248,6 +451,9 @@ pub fn report_text(out: &Path, quick_mode: bool) -> String {
         );
         if !t.is_empty() {
             let _ = writeln!(r, "\nRun time: {} s.", t.trim());
+        }
+        if let Some(line) = fraction_line(&dir, &runs) {
+            let _ = writeln!(r, "\n{line}");
         }
         let _ = writeln!(r);
     }

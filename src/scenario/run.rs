@@ -81,7 +81,7 @@ pub fn install_interrupt_handler() {
 
 const CKPT_MAGIC: &[u8; 8] = b"SANDRUN\0";
 /// Version of the run checkpoint format.
-pub const CHECKPOINT_VERSION: u32 = 1;
+pub const CHECKPOINT_VERSION: u32 = 2;
 
 /// Everything needed to continue a run exactly.
 #[derive(Serialize, Deserialize)]
@@ -100,6 +100,9 @@ struct RunExtra {
     vtk_frames: u64,
     wall_time: f64,
     preparation_done: bool,
+    /// Wall-clock seconds and DEM steps of the coupled iterations (the flow phase).
+    flow_wall_time: f64,
+    flow_steps: u64,
 }
 
 /// The final figures of a run (`summary.json`).
@@ -126,6 +129,10 @@ pub struct Summary {
     pub balls: usize,
     /// Simulated time at which drilling began: breaks before it come from loading.
     pub drill_time_s: Option<f64>,
+    /// Wall-clock seconds of the coupled iterations alone (preparation excluded).
+    pub flow_wall_time_s: f64,
+    /// DEM steps of the coupled iterations; with `flow_wall_time_s`, the flow phase's speed.
+    pub flow_steps: u64,
 }
 
 struct Log {
@@ -328,7 +335,7 @@ fn drive(
         }
         let ring = rings(&spec, scn, None, &mut extra);
         write_common(scn, dir, &spec, None, &extra)?;
-        let summary = summary(scn, &spec, None, wall0 + t0.elapsed().as_secs_f64());
+        let summary = summary(scn, &spec, None, &extra, wall0 + t0.elapsed().as_secs_f64());
         finish(scn, dir, &spec, None, &summary, ring.as_ref(), &log)?;
         return Ok(summary);
     }
@@ -362,9 +369,11 @@ fn drive(
         c.iterate()?;
         let rec = *c.state.records.last().unwrap();
         let sps = (c.spec.sim.step - steps0) as f64 / tick.elapsed().as_secs_f64();
+        extra.flow_wall_time += tick.elapsed().as_secs_f64();
+        extra.flow_steps += c.spec.sim.step - steps0;
         last_ring = rings(&c.spec, scn, Some(&c), &mut extra);
         block_lines(&c, &mut extra);
-        breakout_line(&c, last_ring.as_ref(), &mut extra);
+        breakout_line(&c, scn, last_ring.as_ref(), &mut extra);
         let it = c.state.iteration;
         let every = scn.output.vtk_every;
         if (every > 0 && it % every == 0) || c.finished() {
@@ -416,7 +425,13 @@ fn drive(
     if let Some(b) = &log.bar {
         b.finish();
     }
-    let summary = summary(scn, &c.spec, Some(&c), wall0 + t0.elapsed().as_secs_f64());
+    let summary = summary(
+        scn,
+        &c.spec,
+        Some(&c),
+        &extra,
+        wall0 + t0.elapsed().as_secs_f64(),
+    );
     finish(
         scn,
         dir,
@@ -708,13 +723,28 @@ fn count_per_block(c: &Coupled) -> Vec<u32> {
     n
 }
 
-/// The hole as the metrics see it; σ'H acts on the x walls, so its azimuth is 0°.
-fn hole_frame(spec: &Specimen) -> HoleFrame {
-    HoleFrame::new(spec.axis.to_array(), spec.hole_radius.unwrap_or(0.0), 0.0)
+/// Azimuth of σ'H from +x (degrees): the x walls carry `sigma_x_mpa`, the y walls
+/// `sigma_y_mpa`, so σ'H is along x (0°) unless the y walls carry more (90°). Cylinders and
+/// equal stresses have no preferred axis; 0° is used.
+pub fn sigma_h_max_azimuth_deg(scn: &Scenario) -> f64 {
+    match scn.specimen.shape {
+        ShapeKind::Box if scn.loading.sigma_y_mpa > scn.loading.sigma_x_mpa => 90.0,
+        _ => 0.0,
+    }
+}
+
+/// The hole as the metrics see it.
+fn hole_frame(spec: &Specimen, scn: &Scenario) -> HoleFrame {
+    HoleFrame::new(
+        spec.axis.to_array(),
+        spec.hole_radius.unwrap_or(0.0),
+        sigma_h_max_azimuth_deg(scn),
+    )
 }
 
 fn breakout_metrics(
     spec: &Specimen,
+    scn: &Scenario,
     c: Option<&Coupled>,
     ring: Option<&RingProfile>,
 ) -> crate::output::breakout::BreakoutMetrics {
@@ -749,7 +779,7 @@ fn breakout_metrics(
         })
         .unwrap_or_default();
     compute(&MetricsInput {
-        hole: hole_frame(spec),
+        hole: hole_frame(spec, scn),
         breaks: &breaks,
         balls: &balls,
         ring,
@@ -758,8 +788,8 @@ fn breakout_metrics(
     })
 }
 
-fn breakout_line(c: &Coupled, ring: Option<&RingProfile>, extra: &mut RunExtra) {
-    let m = breakout_metrics(&c.spec, Some(c), ring);
+fn breakout_line(c: &Coupled, scn: &Scenario, ring: Option<&RingProfile>, extra: &mut RunExtra) {
+    let m = breakout_metrics(&c.spec, scn, Some(c), ring);
     let row = BreakoutRow::new(c.spec.sim.time, c.state.load_step as u32, &m);
     let o = |v: Option<f64>| v.map(fmt).unwrap_or_default();
     extra.breakout_lines.push(format!(
@@ -812,7 +842,13 @@ fn write_vtk(vtk: &mut VtkSeries, c: &Coupled, extra: &mut RunExtra) -> Result<(
     Ok(())
 }
 
-fn summary(scn: &Scenario, spec: &Specimen, c: Option<&Coupled>, wall: f64) -> Summary {
+fn summary(
+    scn: &Scenario,
+    spec: &Specimen,
+    c: Option<&Coupled>,
+    extra: &RunExtra,
+    wall: f64,
+) -> Summary {
     let sim = &spec.sim;
     let (pre, flow, count, pre_t, pre_s) = match c {
         Some(c) => (
@@ -845,6 +881,8 @@ fn summary(scn: &Scenario, spec: &Specimen, c: Option<&Coupled>, wall: f64) -> S
         wall_time_s: wall,
         balls: sim.particles.len(),
         drill_time_s: spec.drill_time,
+        flow_wall_time_s: extra.flow_wall_time,
+        flow_steps: extra.flow_steps,
     }
 }
 
@@ -857,7 +895,7 @@ fn finish(
     ring: Option<&RingProfile>,
     log: &Log,
 ) -> Result<(), RunError> {
-    let m = breakout_metrics(spec, c, ring);
+    let m = breakout_metrics(spec, scn, c, ring);
     let mut v = serde_json::to_value(s).expect("summary serialises");
     let mv = serde_json::to_value(&m).expect("metrics serialise");
     if let (Some(o), Some(mo)) = (v.as_object_mut(), mv.as_object()) {
@@ -971,7 +1009,7 @@ pub fn figures(scn: &Scenario, dir: &Path) -> Result<Vec<PathBuf>, RunError> {
     let f = RunFigures {
         series: &series,
         breaks: &breaks,
-        hole: HoleFrame::new(axis.to_array(), hole, 0.0),
+        hole: HoleFrame::new(axis.to_array(), hole, sigma_h_max_azimuth_deg(scn)),
         z_range: (0.0, height),
         crack_half_extent_mm: half,
         grid: grid_frame.as_ref().map(|g| (g, 0)),

@@ -274,8 +274,34 @@ fn metrics_serialise_with_documented_keys() {
         "onset_time_s",
         "onset_load_step",
         "angular_distribution",
+        "breaks_near_sigma_h",
+        "breaks_near_sigma_H",
+        "v_shape_ratio",
     ] {
         assert!(j.get(key).is_some(), "missing {key}");
     }
     assert_eq!(j["failed_zone_depth_mm"].as_array().unwrap().len(), 36);
+}
+
+#[test]
+fn v_shape_counts_split_every_crack_between_the_two_axes() {
+    // Uniform ring: 720 azimuths 0.25° + 0.5° k, so exactly half lie within 45° of either axis.
+    let ring = uniform_ring();
+    for az in [0.0, 30.0, 90.0] {
+        let (n_h, n_big) = v_shape_counts(&ring, &hole(az));
+        assert_eq!((n_h, n_big), (3600, 3600), "σ_H at {az}°");
+        assert_eq!(v_shape_ratio(n_h, n_big), 1.0);
+    }
+    // Lobes at 120° ± 30° and 300° ± 30°, σ_H at 31° (σh quadrants (76°, 166°) and
+    // (256°, 346°), whose edges no crack sits on): 2 × 1200 lobe cracks plus 2 × 45 of the
+    // shallow ring's odd azimuths on the σh side, the other 90 on the σ_H side.
+    let v = v_lobes();
+    let (n_h, n_big) = v_shape_counts(&v, &hole(31.0));
+    assert_eq!((n_h, n_big), (2490, 90));
+    assert!((v_shape_ratio(n_h, n_big) - 2491.0 / 91.0).abs() < 1e-12);
+    // The same cracks with σ_H along the lobes: the ratio inverts.
+    let (a, b) = v_shape_counts(&v, &hole(121.0));
+    assert_eq!((a, b), (90, 2490));
+    // Nothing broken: ratio 1.
+    assert_eq!(v_shape_ratio(0, 0), 1.0);
 }

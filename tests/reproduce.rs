@@ -1,0 +1,108 @@
+//! Issue 10: the quick reproduction (`sanding reproduce --quick`) as a test, with fixed seeds
+//! (those of the presets and `QUICK_BREAKOUT_SEEDS`) and stated margins. It checks the
+//! paper's qualitative outcomes on the reduced cases:
+//! - more sand at higher P0 (Fig. 17);
+//! - a V-shape ratio clearly above 1 at 60/30 MPa and near 1 at 60/60 MPa (Fig. 14, 16);
+//! - a DEM plastic width within a factor of 2 of Risnes (Fig. 7).
+//!
+//! The runs are deterministic, so the margins guard against regressions of the physics
+//! rather than against noise; the measured values are printed (run with `--nocapture`).
+
+use std::path::{Path, PathBuf};
+
+use sanding::reproduce::{
+    pooled_v_shape, reproduce, risnes_thickness, table2_strength, ReproduceOptions, TABLE1_STRENGTH,
+};
+use sanding::scenario::Scenario;
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("sanding-repro-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn run_quick(out: &Path, case: &str) {
+    std::env::set_var("SANDING_QUIET", "1");
+    let o = ReproduceOptions {
+        quick: true,
+        only: Some(case.into()),
+        fraction: None,
+    };
+    reproduce(out, &o).unwrap_or_else(|e| panic!("{case}: {e}"));
+}
+
+fn summary(dir: &Path) -> serde_json::Value {
+    let t = std::fs::read_to_string(dir.join("summary.json"))
+        .unwrap_or_else(|e| panic!("{}: {e}", dir.display()));
+    serde_json::from_str(&t).unwrap()
+}
+
+/// Fig. 17: produced mass rises with P0. Margins: the 15 MPa run produces at least 1.5× the
+/// 0.1 MPa run and more than the 10 MPa run, and 10 MPa produces more than 0.1 MPa.
+#[test]
+fn quick_more_sand_at_higher_p0() {
+    let out = tmp("p0");
+    run_quick(&out, "block-pressure-series");
+    let case = out.join("block-pressure-series");
+    let mass = |p: &str| {
+        summary(&case.join(format!("p0_mpa={p}")))["produced_mass_g"]
+            .as_f64()
+            .unwrap()
+    };
+    let m: Vec<(&str, f64)> = ["0.1", "1.0", "5.0", "10.0", "15.0"]
+        .iter()
+        .map(|&p| (p, mass(p)))
+        .collect();
+    println!("produced mass (g) by P0 (MPa): {m:?}");
+    let (m01, m10, m15) = (m[0].1, m[3].1, m[4].1);
+    assert!(m15 >= 1.5 * m01, "15 MPa {m15} g vs 0.1 MPa {m01} g");
+    assert!(m15 > m10, "15 MPa {m15} g vs 10 MPa {m10} g");
+    assert!(m10 > m01, "10 MPa {m10} g vs 0.1 MPa {m01} g");
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+/// Fig. 14, 16: broken bonds concentrate along σh at 60/30 MPa and not at 60/60. The V-shape
+/// ratio (cracks in the σh quadrants + 1)/(cracks in the σ_H quadrants + 1) is pooled over
+/// the two quick seeds. Margins: ≥ 1.8 anisotropic, within [0.67, 1.5] isotropic.
+#[test]
+fn quick_v_shape_along_sigma_h_only_when_anisotropic() {
+    let out = tmp("shape");
+    run_quick(&out, "block-aniso");
+    run_quick(&out, "block-iso");
+    let (ha, bha, aniso) = pooled_v_shape(&out.join("block-aniso")).expect("aniso finished");
+    let (hi, bhi, iso) = pooled_v_shape(&out.join("block-iso")).expect("iso finished");
+    println!("V-shape: aniso {ha}/{bha} → {aniso:.3}; iso {hi}/{bhi} → {iso:.3}");
+    assert!(
+        ha + bha >= 100 && hi + bhi >= 100,
+        "too few cracks to judge a shape"
+    );
+    assert!(aniso >= 1.8, "60/30 MPa V-shape ratio {aniso}");
+    assert!((0.67..=1.5).contains(&iso), "60/60 MPa V-shape ratio {iso}");
+    assert!(aniso > 1.5 * iso);
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+/// Fig. 7: the DEM plastic width (radius of peak σθ on the rings − Ri) against Risnes for the
+/// quick TWC geometry. Like for like, Risnes takes the strength Table 2's micro-properties
+/// give in the virtual triaxial tests (docs/lab/envelope.json): the DEM width must lie within
+/// a factor of 2 of it. Against Table 1's stronger c = 4.3 MPa, φ = 46.5° (the paper's
+/// comparison) the DEM zone is wider: the ratio is printed and must stay within (1, 2.1).
+#[test]
+fn quick_twc_plastic_width_within_factor_two_of_risnes() {
+    let out = tmp("twc");
+    run_quick(&out, "twc-dry");
+    let dir = out.join("twc-dry");
+    let dem = summary(&dir)["plastic_width_mm"].as_f64().unwrap();
+    let s =
+        Scenario::from_toml(&std::fs::read_to_string(dir.join("scenario.toml")).unwrap()).unwrap();
+    let (own, _) = risnes_thickness(&s, 0.0, table2_strength());
+    let (t1, _) = risnes_thickness(&s, 0.0, TABLE1_STRENGTH);
+    println!(
+        "DEM plastic width {dem:.3} mm; Risnes {own:.3} mm (DEM material), {t1:.3} mm (Table 1)"
+    );
+    let r = dem / own;
+    assert!((0.5..=2.0).contains(&r), "DEM/Risnes(DEM material) = {r}");
+    let r1 = dem / t1;
+    assert!(r1 > 1.0 && r1 < 2.1, "DEM/Risnes(Table 1) = {r1}");
+    let _ = std::fs::remove_dir_all(&out);
+}
