@@ -198,6 +198,59 @@ pub fn pooled_v_shape(dir: &Path) -> Option<(usize, usize, f64)> {
     (!dirs.is_empty()).then(|| (h, big, crate::output::breakout::v_shape_ratio(h, big)))
 }
 
+/// Fig. 17: whether the produced mass rises with P0, and the step from 10 to 15 MPa against
+/// the one before it.
+fn p0_series_line(runs: &[(String, PathBuf)]) -> Option<String> {
+    let mut pts: Vec<(f64, f64)> = Vec::new();
+    for (label, d) in runs {
+        let p0: f64 = label.strip_prefix("p0_mpa=")?.parse().ok()?;
+        pts.push((p0, summary(d)?["produced_mass_g"].as_f64()?));
+    }
+    pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let rising = pts.windows(2).all(|w| w[1].1 > w[0].1);
+    let mass = |p: f64| pts.iter().find(|x| x.0 == p).map(|x| x.1);
+    let jump = match (mass(5.0), mass(10.0), mass(15.0)) {
+        (Some(a), Some(b), Some(c)) => format!(
+            " From 10 to 15 MPa the mass grows × {:.2} ({:+.3} g), from 5 to 10 MPa × {:.2} ({:+.3} g).",
+            c / b,
+            c - b,
+            b / a,
+            b - a
+        ),
+        _ => String::new(),
+    };
+    Some(format!(
+        "Produced mass against P0: {} ({}).{jump}",
+        if rising {
+            "rises at every step"
+        } else {
+            "does **not** rise at every step"
+        },
+        pts.iter()
+            .map(|(p, m)| format!("{p} MPa: {m:.3} g"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    ))
+}
+
+/// Fig. 18: the load step in which sanding began, as the paper states it (σ'H/σ'h and P0).
+fn onset_line(s: &Scenario, dir: &Path) -> Option<String> {
+    let v = summary(dir)?;
+    let Some(k) = v["onset_load_step"].as_u64() else {
+        return Some("No sanding onset during the load steps run.".into());
+    };
+    let st = s.schedule.get(k as usize)?;
+    let f = |x: Option<f64>| x.map_or("—".to_string(), |x| format!("{x}"));
+    Some(format!(
+        "Sanding onset (first produced grain) in load step {k} of {}: σ'H {} / σ'h {} MPa, P0 {} MPa \
+         (paper: onset at σ' = 30 MPa).",
+        s.schedule.len(),
+        f(st.sigma_h_max_mpa),
+        f(st.sigma_h_min_mpa),
+        st.p0_mpa
+    ))
+}
+
 /// For a case run for a fraction of its physical time: the label and what the whole length
 /// would take at the flow phase's measured speed (steps per wall-clock second).
 fn fraction_line(dir: &Path, runs: &[(String, PathBuf)]) -> Option<String> {
@@ -400,6 +453,16 @@ pub fn report_text(out: &Path, quick_mode: bool) -> String {
         }
         if s.specimen.shape == ShapeKind::Box && s.loading.hole_radius_mm > 0.0 {
             let _ = writeln!(r, "\n{}", kirsch_line(&s));
+        }
+        if s.sweep.as_ref().is_some_and(|w| w.key == "schedule.p0_mpa") {
+            if let Some(line) = p0_series_line(&runs) {
+                let _ = writeln!(r, "\n{line}");
+            }
+        }
+        if s.schedule.len() > 1 {
+            if let Some(line) = onset_line(&s, &dir) {
+                let _ = writeln!(r, "\n{line}");
+            }
         }
         if s.sweep.as_ref().is_some_and(|w| w.key == "run.seed") {
             if let Some((h, big, ratio)) = pooled_v_shape(&dir) {
