@@ -1,5 +1,5 @@
 //! The virtual laboratory (issue 5), on `--small` specimens (R = 6 mm, h = 12 mm, ~260
-//! balls) so that the file runs in about a minute on two cores.
+//! balls) so that the file runs in about a minute and a half on two cores.
 
 use sanding::lab::*;
 
@@ -31,7 +31,12 @@ fn bonded_all() -> Material {
 #[test]
 fn peak_rises_with_confinement() {
     quiet();
-    let base = small(Material::default());
+    // At 2.5 /s (twice the default) to halve the confined tests' steps to the 3 % cap; the
+    // ordering of the peaks and the servo do not depend on it.
+    let base = TestParams {
+        strain_rate: 2.5,
+        ..small(Material::default())
+    };
     let env = envelope(&base, &[0.0, 2e6, 5e6]).unwrap();
     let peaks: Vec<f64> = env.tests.iter().map(|t| t.peak_stress_mpa).collect();
     assert!(peaks[0] < peaks[1] && peaks[1] < peaks[2], "{peaks:?}");
@@ -88,9 +93,22 @@ fn doubled_bond_strength_is_stronger() {
     assert!(weak.bonds_broken_tension + weak.bonds_broken_shear > 0);
 }
 
-/// Quasi-static: halving the default strain rate changes the peak by less than 2 %.
+/// Deviator stress (Pa) at axial strain `e`, interpolated on the curve.
+fn deviator_at(t: &TestResult, e: f64) -> f64 {
+    let c = &t.curve;
+    let k = c.iter().position(|s| s.axial_strain >= e).unwrap();
+    let (a, b) = (c[k - 1], c[k]);
+    let f = (e - a.axial_strain) / (b.axial_strain - a.axial_strain);
+    a.deviator() + f * (b.deviator() - a.deviator())
+}
+
+/// Quasi-static: halving the default strain rate changes the stress–strain curve by less
+/// than 2 % (bond-controlled material), at every 0.05 % of strain up to 90 % of the strain
+/// at the earlier peak. The peak itself is not compared: it is bimodal, 15.3 MPa at 0.64 %
+/// or 16.2 MPa at 0.82 % strain, and which one a run finds is chaotic (2.5 and 1.25 /s give
+/// 15.3, 2.49 and 0.625 /s give 16.2; see the README's quasi-static check).
 #[test]
-fn halving_the_strain_rate_changes_peak_little() {
+fn halving_the_strain_rate_changes_the_curve_little() {
     quiet();
     let prep = prepare(&SpecimenParams::small()).unwrap();
     let p = small(bonded_all());
@@ -103,23 +121,74 @@ fn halving_the_strain_rate_changes_peak_little() {
         },
     )
     .unwrap();
-    let d = (a.peak_stress_mpa - b.peak_stress_mpa).abs() / b.peak_stress_mpa;
+    let end = 0.9 * a.axial_strain_at_peak.min(b.axial_strain_at_peak);
+    assert!(end > 0.004, "peak at {end}");
+    let mut e = 5e-4;
+    while e <= end {
+        let (sa, sb) = (deviator_at(&a, e), deviator_at(&b, e));
+        let d = (sa - sb).abs() / sb;
+        assert!(
+            d < 0.02,
+            "at εa {:.2} %: {} vs {} MPa ({:.2} %)",
+            100.0 * e,
+            sa / 1e6,
+            sb / 1e6,
+            100.0 * d
+        );
+        e += 5e-4;
+    }
+}
+
+/// Table 2's material, unconfined (the hardest case for quasi-static loading): up to the
+/// peak the mean unbalanced force stays below 1 % of the mean contact force at the default
+/// rate (spec §4.3), and halving the rate lowers it (its inertial part scales with the
+/// rate). The peaks are not compared: this weakly bonded specimen fails in a chaotic
+/// sequence of bond-cascade slips, so any perturbation (even a rate 0.04 % off) moves its
+/// UCS by several % (module docs of `sanding::lab`, README).
+#[test]
+fn table2_loading_is_quasi_static() {
+    quiet();
+    let prep = prepare(&SpecimenParams::small()).unwrap();
+    let p = small(Material::default());
+    let a = compression_test_on(&prep, &p).unwrap();
+    let b = compression_test_on(
+        &prep,
+        &TestParams {
+            strain_rate: 0.5 * p.strain_rate,
+            ..p
+        },
+    )
+    .unwrap();
     assert!(
-        d < 0.02,
-        "peak {} vs {} MPa ({:.2} %)",
-        a.peak_stress_mpa,
-        b.peak_stress_mpa,
-        100.0 * d
+        a.unbalanced_ratio_mean > 0.0 && a.unbalanced_ratio_mean < 0.01,
+        "mean unbalanced ratio {:.4} at {} /s",
+        a.unbalanced_ratio_mean,
+        p.strain_rate
+    );
+    assert!(
+        b.unbalanced_ratio_mean < 0.8 * a.unbalanced_ratio_mean,
+        "ratio {:.4} at half rate vs {:.4}",
+        b.unbalanced_ratio_mean,
+        a.unbalanced_ratio_mean
     );
 }
 
 /// Two runs of the binary with the same arguments print identical JSON with the keys the
-/// issue asks for.
+/// issue asks for (at 2.5 /s, twice the default, to halve the steps to the strain cap).
 #[test]
 fn identical_runs_identical_json() {
     let run = || {
         let out = std::process::Command::new(env!("CARGO_BIN_EXE_sanding"))
-            .args(["lab", "triaxial", "--confining", "2", "--small", "--json"])
+            .args([
+                "lab",
+                "triaxial",
+                "--confining",
+                "2",
+                "--small",
+                "--json",
+                "--strain-rate",
+                "2.5",
+            ])
             .env("SANDING_QUIET", "1")
             .output()
             .unwrap();
@@ -139,6 +208,7 @@ fn identical_runs_identical_json() {
         "poisson_ratio",
         "bonds_broken_tension",
         "bonds_broken_shear",
+        "unbalanced_ratio_mean",
     ] {
         assert!(v.get(k).is_some(), "missing {k}");
     }

@@ -54,8 +54,11 @@ struct Common {
     #[arg(long, value_name = "DIR", default_value = "lab-out")]
     out: PathBuf,
     /// Axial strain rate (1/s) in density-scaled time (Δt = 1e-7 s): strain per step =
-    /// rate × 1e-7.
-    #[arg(long, default_value_t = 2.5)]
+    /// rate × 1e-7. The default keeps the loading quasi-static (mean unbalanced force < 1 %
+    /// of the mean contact force up to the peak, spec §4.3; reported as
+    /// unbalanced_ratio_mean). Table 2's unconfined peak scatters by several % with any
+    /// change of the rate: its failure is chaotic, not a rate effect (README).
+    #[arg(long, default_value_t = 1.25)]
     strain_rate: f64,
     /// Stop at this axial strain (%) if the post-peak drop has not come.
     #[arg(long, default_value_t = 3.0)]
@@ -411,7 +414,8 @@ fn single(c: &Common, confining: f64, t0: Instant) -> anyhow::Result<()> {
     r.write(&c.out, &stem, &title)?;
     println!(
         "peak σ1 {:.2} MPa at εa {:.3} %, E50 {:.2} GPa, ν {:.3}, bonds {} installed, broken {} \
-         tension / {} shear; {} balls, {:.1} × {:.1} mm, stopped by {}, {:.1} s",
+         tension / {} shear; {} balls, {:.1} × {:.1} mm, unbalanced ratio to peak {:.2} % \
+         (max {:.2} %), stopped by {}, {:.1} s",
         r.peak_stress_mpa,
         100.0 * r.axial_strain_at_peak,
         r.youngs_modulus_gpa,
@@ -422,6 +426,8 @@ fn single(c: &Common, confining: f64, t0: Instant) -> anyhow::Result<()> {
         r.balls,
         2.0 * r.specimen_radius_mm,
         r.specimen_height_mm,
+        100.0 * r.unbalanced_ratio_mean,
+        100.0 * r.unbalanced_ratio_max,
         r.stopped_by,
         t0.elapsed().as_secs_f64()
     );

@@ -23,6 +23,22 @@
 //!    step is [`TestParams::scaled_dt`]; the strain rate is therefore a strain per step in
 //!    disguise, and [`TestParams::strain_rate`] is quoted in that scaled time.
 //!
+//! **Quasi-static loading.** The default rate, 1.25 /s (1.25e-7 strain per step), is chosen
+//! by spec §4.3's criterion, recorded for every test ([`TestResult::unbalanced_ratio_mean`]):
+//! from the start of loading to the peak, the mean unbalanced force stays below 1 % of the
+//! mean contact force. The wave transit time (tens of steps across the specimen) is already
+//! tiny against the loading time (10⁵ steps), so this ratio is the binding limit. With
+//! Table 2's material, unconfined (the hardest case), it is 0.70 % on `--small` and 0.54 %
+//! on R = 10 mm at 1.25 /s, against 1.13 % and 0.95 % at the former 2.5 /s; it falls about
+//! in proportion to the rate. The peak of Table 2's unconfined specimen is *not* converged
+//! in rate to 2 %, and no rate we tried (0.156–2.5 /s) makes it so: its bonds barely
+//! percolate (fewer bonds than balls), the curve is a saw-tooth of bond-cascade slips, and
+//! which tooth becomes the peak is chaotic. Changing the rate by 0.04 % (2.5 → 2.501 /s,
+//! R = 10 mm) moves the UCS by 8 %; between 0.3125 and 2.5 /s it scatters over 1.60–2.34
+//! MPa with no trend (full size, three runs: 3.24–3.42 MPa). Even the bond-controlled
+//! material of tests/lab.rs has a bimodal peak (15.3 or 16.2 MPa); what halving the rate
+//! leaves unchanged to < 2 % there is the stress–strain curve up to the peak.
+//!
 //! Measured on the way (compression positive, geomechanics convention of the spec):
 //! axial stress = mean force of the two platens / initial cross-section; axial strain from
 //! the platen gap; radial strain from the cylinder wall's radius when confined, otherwise
@@ -326,7 +342,9 @@ pub struct TestParams {
     /// Confining stress σ3 (Pa, compression positive); 0 = unconfined (UCS).
     pub confining: f64,
     /// Axial strain rate (1/s) in density-scaled time; the strain per step is
-    /// `strain_rate × scaled_dt` (default 2.5 × 1e-7 = 2.5e-7).
+    /// `strain_rate × scaled_dt` (default 1.25 × 1e-7 = 1.25e-7). The default keeps the
+    /// loading quasi-static by spec §4.3 (unbalanced/contact force ratio < 1 % to the peak,
+    /// see the module docs); 2.5 /s doubles the speed but reaches ~1 % on Table 2's UCS.
     pub strain_rate: f64,
     /// Time step of density scaling (s); every ball's mass is set so this is its safe step.
     pub scaled_dt: f64,
@@ -346,7 +364,7 @@ impl Default for TestParams {
             material: Material::default(),
             specimen: SpecimenParams::standard(),
             confining: 0.0,
-            strain_rate: 2.5,
+            strain_rate: 1.25,
             scaled_dt: 1e-7,
             stop_fraction: 0.7,
             strain_cap: 0.03,
@@ -373,6 +391,10 @@ pub struct Sample {
     /// Bonds broken so far (since bonding) in tension and in shear.
     pub broken_tension: u64,
     pub broken_shear: u64,
+    /// Mean unbalanced force / mean contact force after the last step of the sample window
+    /// (spec §4.3's quasi-static ratio; 0 for the first point).
+    #[serde(default)]
+    pub unbalanced_ratio: f64,
 }
 
 impl Sample {
@@ -409,6 +431,13 @@ pub struct TestResult {
     pub strain_rate: f64,
     pub strain_per_step: f64,
     pub loading_steps: u64,
+    /// Mean and largest [`Sample::unbalanced_ratio`] from the start of loading to the peak:
+    /// the quasi-static check of spec §4.3 (PFC: the loading is quasi-static while the
+    /// unbalanced forces stay small against the contact forces).
+    #[serde(default)]
+    pub unbalanced_ratio_mean: f64,
+    #[serde(default)]
+    pub unbalanced_ratio_max: f64,
     /// `"post-peak drop"` or `"strain cap"`.
     pub stopped_by: String,
     pub seed: u64,
@@ -422,11 +451,11 @@ impl TestResult {
         let mut s = String::from(
             "step,axial_strain_pct,radial_strain_pct,radial_strain_balls_pct,\
              volumetric_strain_pct,axial_stress_mpa,lateral_stress_mpa,deviator_mpa,\
-             broken_tension,broken_shear\n",
+             broken_tension,broken_shear,unbalanced_ratio\n",
         );
         for p in &self.curve {
             s.push_str(&format!(
-                "{},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{},{}\n",
+                "{},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{},{},{:.6}\n",
                 p.step,
                 100.0 * p.axial_strain,
                 100.0 * p.radial_strain,
@@ -436,7 +465,8 @@ impl TestResult {
                 p.lateral_stress / MPA,
                 p.deviator() / MPA,
                 p.broken_tension,
-                p.broken_shear
+                p.broken_shear,
+                p.unbalanced_ratio
             ));
         }
         s
@@ -651,20 +681,24 @@ pub fn compression_test_on(prep: &Prepared, p: &TestParams) -> Result<TestResult
     let mut steps = 0u64;
     let stopped_by;
     loop {
-        let (mut fsum, mut ssum) = (0.0, 0.0);
-        for _ in 0..per_sample {
+        let (mut fsum, mut ssum, mut ratio) = (0.0, 0.0, 0.0);
+        for k in 0..per_sample {
             spec.sim.step()?;
             steps += 1;
             let w = &spec.sim.walls;
             fsum += 0.5 * (w[1].normal_force + w[2].normal_force);
             ssum += if confined { w[0].stress } else { 0.0 };
+            if k + 1 == per_sample {
+                // Before any rescaling: that may rebuild the lists and drop the forces.
+                ratio = spec.sim.equilibrium_ratio().mean;
+            }
             if steps.is_multiple_of(rescale_every) {
                 // New contacts near the platens stiffen balls: keep every one stable.
                 scale_density(&mut spec, dt)?;
             }
         }
         let n = per_sample as f64;
-        let s = sample(
+        let mut s = sample(
             &spec,
             &pos0,
             &core,
@@ -675,6 +709,7 @@ pub fn compression_test_on(prep: &Prepared, p: &TestParams) -> Result<TestResult
             fsum / n / area,
             ssum / n,
         );
+        s.unbalanced_ratio = ratio;
         curve.push(s);
         let d = s.deviator();
         if d > peak {
@@ -693,6 +728,12 @@ pub fn compression_test_on(prep: &Prepared, p: &TestParams) -> Result<TestResult
     let pk = curve[peak_at];
     let (e, nu) = elastic_at_half_peak(&curve, peak_at);
     let last = curve.last().copied().unwrap_or(pk);
+    let to_peak = &curve[1.min(peak_at)..=peak_at];
+    let ratio_mean = to_peak.iter().map(|s| s.unbalanced_ratio).sum::<f64>() / to_peak.len() as f64;
+    let ratio_max = to_peak
+        .iter()
+        .map(|s| s.unbalanced_ratio)
+        .fold(0.0, f64::max);
     Ok(TestResult {
         confining_mpa: p.confining / MPA,
         peak_stress_mpa: pk.axial_stress / MPA,
@@ -712,6 +753,8 @@ pub fn compression_test_on(prep: &Prepared, p: &TestParams) -> Result<TestResult
         strain_rate: p.strain_rate,
         strain_per_step: p.strain_rate * dt,
         loading_steps: steps,
+        unbalanced_ratio_mean: ratio_mean,
+        unbalanced_ratio_max: ratio_max,
         stopped_by: stopped_by.to_string(),
         seed: sp.seed,
         curve,
@@ -815,6 +858,7 @@ fn sample(
         lateral_stress,
         broken_tension: spec.sim.broken[0],
         broken_shear: spec.sim.broken[1],
+        unbalanced_ratio: 0.0,
     }
 }
 
