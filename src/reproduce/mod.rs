@@ -281,6 +281,12 @@ fn summary(dir: &Path) -> Option<serde_json::Value> {
     serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).ok()?).ok()
 }
 
+fn int(v: &serde_json::Value, k: &str) -> String {
+    v.get(k)
+        .and_then(|x| x.as_u64())
+        .map_or("—".into(), |x| x.to_string())
+}
+
 fn num(v: &serde_json::Value, k: &str) -> String {
     match v.get(k).and_then(|x| x.as_f64()) {
         Some(x) => format!("{x:.3}"),
@@ -437,8 +443,8 @@ pub fn report_text(out: &Path, quick_mode: bool) -> String {
                         num(&v, "produced_mass_preflow_g"),
                         v["bonds_broken_tension"],
                         v["bonds_broken_shear"],
-                        v["breaks_near_sigma_h"],
-                        v["breaks_near_sigma_H"],
+                        int(&v, "breaks_near_sigma_h"),
+                        int(&v, "breaks_near_sigma_H"),
                         num(&v, "v_shape_ratio"),
                         num(&v, "failed_zone_depth_max_mm"),
                         num(&v, "depth_ratio_h_H"),
