@@ -233,21 +233,48 @@ fn p0_series_line(runs: &[(String, PathBuf)]) -> Option<String> {
     ))
 }
 
-/// Fig. 18: the load step in which sanding began, as the paper states it (σ'H/σ'h and P0).
+/// Fig. 18: the produced mass during each stress level of a step-rate schedule (load steps
+/// with the same σ'H/σ'h summed, in schedule order), from `series.csv`, so that where sanding
+/// takes off can be read against the paper's onset at σ' = 30 MPa. The first grain's load
+/// step is given too; it is usually drilling debris in the first step.
 fn onset_line(s: &Scenario, dir: &Path) -> Option<String> {
     let v = summary(dir)?;
-    let Some(k) = v["onset_load_step"].as_u64() else {
-        return Some("No sanding onset during the load steps run.".into());
-    };
-    let st = s.schedule.get(k as usize)?;
-    let f = |x: Option<f64>| x.map_or("—".to_string(), |x| format!("{x}"));
+    #[derive(serde::Deserialize)]
+    struct Row {
+        load_step: usize,
+        produced_mass_g: f64,
+    }
+    let rows: Vec<Row> = crate::output::table::read_csv(&dir.join("series.csv")).ok()?;
+    let mut at_end = vec![None; s.schedule.len()];
+    for r in &rows {
+        if let Some(x) = at_end.get_mut(r.load_step) {
+            *x = Some(r.produced_mass_g);
+        }
+    }
+    let mut levels: Vec<(String, f64)> = Vec::new();
+    let mut prev = 0.0;
+    for (k, st) in s.schedule.iter().enumerate() {
+        let Some(m) = at_end[k] else { break };
+        let f = |x: Option<f64>| x.map_or("—".to_string(), |x| format!("{x}"));
+        let key = format!("{}/{}", f(st.sigma_h_max_mpa), f(st.sigma_h_min_mpa));
+        match levels.last_mut() {
+            Some(l) if l.0 == key => l.1 += m - prev,
+            _ => levels.push((key, m - prev)),
+        }
+        prev = m;
+    }
+    let first = v["onset_load_step"]
+        .as_u64()
+        .map_or("none".to_string(), |k| format!("load step {k}"));
     Some(format!(
-        "Sanding onset (first produced grain) in load step {k} of {}: σ'H {} / σ'h {} MPa, P0 {} MPa \
-         (paper: onset at σ' = 30 MPa).",
-        s.schedule.len(),
-        f(st.sigma_h_max_mpa),
-        f(st.sigma_h_min_mpa),
-        st.p0_mpa
+        "Produced mass per stress level σ'H/σ'h MPa (paper: onset at σ' = 30 MPa, massive at the last): {}. \
+         First produced grain: {first} of {}.",
+        levels
+            .iter()
+            .map(|(k, m)| format!("{k}: {m:.3} g"))
+            .collect::<Vec<_>>()
+            .join(", "),
+        s.schedule.len()
     ))
 }
 
