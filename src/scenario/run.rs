@@ -991,14 +991,37 @@ pub fn figures(scn: &Scenario, dir: &Path) -> Result<Vec<PathBuf>, RunError> {
     let figs = dir.join("figures");
     std::fs::create_dir_all(&figs).map_err(io(&figs))?;
     let ring = rings.last();
+    // With flow, the TWC figure compares total stresses (issue 10): the rings' effective
+    // stress plus the pore pressure at each ring (β = 1), against Risnes with P0 and the outer
+    // stress read as effective (the servo wall applies σ'; the report gives both readings).
+    let twc = scn.specimen.shape == ShapeKind::Cylinder;
+    let p0_mpa = match scn.schedule.first() {
+        Some(st) if scn.flow.enabled && twc => st.p0_mpa,
+        _ => 0.0,
+    };
+    let ring_total = ring.filter(|_| p0_mpa > 0.0).map(|r| {
+        let mut tot = r.clone();
+        let rows: Vec<_> = ring_rows.iter().filter(|x| x.time_s == r.time_s).collect();
+        for (i, rr) in tot.r_mm.iter().enumerate() {
+            if let Some(x) = rows.iter().find(|x| x.r_mm == *rr) {
+                tot.sigma_r_mpa[i] += x.pressure_mpa;
+                tot.sigma_theta_mpa[i] += x.pressure_mpa;
+            }
+        }
+        tot
+    });
+    let ring = ring_total.as_ref().or(ring);
     let risnes = ring.and_then(|_| {
-        if scn.specimen.shape != ShapeKind::Cylinder {
+        if !twc {
             return None;
         }
         let input = crate::analytical::RisnesInput {
             sigma: scn.loading.sigma_r_mpa * 1e6,
+            outer_stress: crate::analytical::OuterStress::Effective,
+            p0: p0_mpa * 1e6,
             ri: hole,
             ro: scn.specimen.radius_mm * 1e-3,
+            height,
             ..Default::default()
         };
         input
