@@ -102,6 +102,16 @@ fn deviator_at(t: &TestResult, e: f64) -> f64 {
     a.deviator() + f * (b.deviator() - a.deviator())
 }
 
+/// One test at `p`'s strain rate and one at half of it, on the same packing.
+fn at_rate_and_half(prep: &Prepared, p: &TestParams) -> (TestResult, TestResult) {
+    let a = compression_test_on(prep, p).unwrap();
+    let half = TestParams {
+        strain_rate: 0.5 * p.strain_rate,
+        ..*p
+    };
+    (a, compression_test_on(prep, &half).unwrap())
+}
+
 /// Quasi-static: halving the default strain rate changes the stress–strain curve by less
 /// than 2 % (bond-controlled material), at every 0.05 % of strain up to 90 % of the strain
 /// at the earlier peak. The peak itself is not compared: it is bimodal, 15.3 MPa at 0.64 %
@@ -112,15 +122,7 @@ fn halving_the_strain_rate_changes_the_curve_little() {
     quiet();
     let prep = prepare(&SpecimenParams::small()).unwrap();
     let p = small(bonded_all());
-    let a = compression_test_on(&prep, &p).unwrap();
-    let b = compression_test_on(
-        &prep,
-        &TestParams {
-            strain_rate: 0.5 * p.strain_rate,
-            ..p
-        },
-    )
-    .unwrap();
+    let (a, b) = at_rate_and_half(&prep, &p);
     let end = 0.9 * a.axial_strain_at_peak.min(b.axial_strain_at_peak);
     assert!(end > 0.004, "peak at {end}");
     let mut e = 5e-4;
@@ -150,15 +152,7 @@ fn table2_loading_is_quasi_static() {
     quiet();
     let prep = prepare(&SpecimenParams::small()).unwrap();
     let p = small(Material::default());
-    let a = compression_test_on(&prep, &p).unwrap();
-    let b = compression_test_on(
-        &prep,
-        &TestParams {
-            strain_rate: 0.5 * p.strain_rate,
-            ..p
-        },
-    )
-    .unwrap();
+    let (a, b) = at_rate_and_half(&prep, &p);
     assert!(
         a.unbalanced_ratio_mean > 0.0 && a.unbalanced_ratio_mean < 0.01,
         "mean unbalanced ratio {:.4} at {} /s",

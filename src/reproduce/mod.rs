@@ -164,31 +164,33 @@ pub fn reproduce(out: &Path, o: &ReproduceOptions) -> Result<PathBuf, RunError> 
     Ok(report)
 }
 
+/// The run folders of a sweep case (its sub-folders, sorted).
+fn sub_runs(dir: &Path) -> Vec<PathBuf> {
+    let mut subs: Vec<PathBuf> = std::fs::read_dir(dir)
+        .map(|rd| {
+            rd.filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| p.is_dir())
+                .collect()
+        })
+        .unwrap_or_default();
+    subs.sort();
+    subs
+}
+
 fn sweep_done(dir: &Path) -> bool {
-    let Ok(rd) = std::fs::read_dir(dir) else {
-        return false;
-    };
-    let subs: Vec<_> = rd
-        .filter_map(|e| e.ok())
-        .filter(|e| e.path().is_dir())
-        .collect();
-    !subs.is_empty() && subs.iter().all(|e| e.path().join("summary.json").exists())
+    let subs = sub_runs(dir);
+    !subs.is_empty() && subs.iter().all(|d| d.join("summary.json").exists())
 }
 
 /// The V-shape counts of a case pooled over its runs (a seed sweep, or one run):
 /// (cracks in the σh quadrants, cracks in the σ_H quadrants, (n_h + 1)/(n_H + 1)), see
 /// [`crate::output::breakout::v_shape_ratio`]. `None` until every run has finished.
 pub fn pooled_v_shape(dir: &Path) -> Option<(usize, usize, f64)> {
-    let mut dirs = vec![dir.to_path_buf()];
-    if !dir.join("summary.json").exists() {
-        let mut subs: Vec<PathBuf> = std::fs::read_dir(dir)
-            .ok()?
-            .filter_map(|e| e.ok().map(|e| e.path()))
-            .filter(|p| p.is_dir())
-            .collect();
-        subs.sort();
-        dirs = subs;
-    }
+    let dirs = if dir.join("summary.json").exists() {
+        vec![dir.to_path_buf()]
+    } else {
+        sub_runs(dir)
+    };
     let (mut h, mut big) = (0, 0);
     for d in &dirs {
         let v = summary(d)?;
