@@ -310,6 +310,62 @@ fn interrupted_and_resumed_equals_uninterrupted() {
     std::fs::remove_dir_all(&b).unwrap();
 }
 
+/// A run that starts from the specimen cache equals one that prepares its specimen: the
+/// first cached run stores the drilled specimen, the second loads it (its specimen.log says
+/// so), and all three end with the same records and final state.
+#[test]
+fn specimen_cache_run_equals_prepared_run() {
+    let (a, b, c, cache) = (tmp("nocache"), tmp("store"), tmp("load"), tmp("cache"));
+    let go = |dir: &Path, cached: bool| {
+        let mut cmd = bin();
+        cmd.args(["run", "--threads", "2"])
+            .arg(tiny())
+            .arg("--out")
+            .arg(dir);
+        if cached {
+            cmd.arg("--specimen-cache").arg(&cache);
+        }
+        let out = cmd.output().unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    };
+    go(&a, false);
+    go(&b, true);
+    let entries: Vec<_> = std::fs::read_dir(&cache).unwrap().collect();
+    assert_eq!(entries.len(), 2, "one specimen and its key");
+    go(&c, true);
+    assert!(!read(&b, "specimen.log").contains("cache"));
+    assert!(read(&c, "specimen.log").contains("loaded from"));
+    for f in [
+        "series.csv",
+        "rings.csv",
+        "breaks.csv",
+        "produced.csv",
+        "breakout.csv",
+    ] {
+        assert!(
+            read(&a, f) == read(&b, f),
+            "{f}: storing in the cache changed the run"
+        );
+        assert!(
+            read(&a, f) == read(&c, f),
+            "{f}: the cached specimen changed the run"
+        );
+    }
+    // Another seed is another specimen: it must not be served from this entry.
+    let scn = Scenario::from_toml(&std::fs::read_to_string(tiny()).unwrap()).unwrap();
+    let mut other = scn.clone();
+    other.run.seed += 1;
+    assert!(sanding::scenario::cache::lookup(&cache, &scn).is_some());
+    assert!(sanding::scenario::cache::lookup(&cache, &other).is_none());
+    for d in [a, b, c, cache] {
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+}
+
 /// A sweep expands into one scenario per value, each with the key set (for a schedule key,
 /// in every load step).
 #[test]

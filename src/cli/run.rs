@@ -32,6 +32,11 @@ pub struct RunArgs {
     /// Stop with a checkpoint after this many flow iterations (as Ctrl-C would).
     #[arg(long, hide = true)]
     stop_after: Option<u64>,
+    /// Folder of prepared specimens: start from the drilled specimen of an earlier run with
+    /// the same seed, [material], [specimen] and [loading] (bit-identical to preparing it), or
+    /// store this run's there. Delete the folder after upgrading sanding.
+    #[arg(long, value_name = "DIR")]
+    specimen_cache: Option<PathBuf>,
 }
 
 /// Continue a run from its last checkpoint.
@@ -121,6 +126,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
     let opts = RunOptions {
         stop_after_iterations: a.stop_after,
         quiet: a.quiet,
+        specimen_cache: a.specimen_cache,
     };
     let s = pool(a.threads)?.install(|| run::run(&scn, &out, &opts))?;
     report(&s);
@@ -132,6 +138,7 @@ pub fn resume(a: ResumeArgs) -> anyhow::Result<()> {
     let opts = RunOptions {
         stop_after_iterations: a.stop_after,
         quiet: a.quiet,
+        specimen_cache: None,
     };
     let s = pool(a.threads)?.install(|| run::resume(&a.dir, &opts))?;
     report(&s);

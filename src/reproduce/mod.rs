@@ -90,6 +90,11 @@ pub fn quick(mut s: Scenario) -> Scenario {
     s
 }
 
+/// Sub-folder of the output folder that holds the prepared specimens shared by cases at one
+/// stress state ([`crate::scenario::cache`]): the block cases at 60/60 MPa and the five runs
+/// of the outer-pressure series each prepare their specimen once.
+pub const SPECIMEN_CACHE: &str = "specimen-cache";
+
 /// What `sanding reproduce` runs.
 #[derive(Debug, Clone, Default)]
 pub struct ReproduceOptions {
@@ -146,7 +151,11 @@ pub fn reproduce(out: &Path, o: &ReproduceOptions) -> Result<PathBuf, RunError> 
             s.run.name = format!("{} (fraction {f})", s.run.name);
         }
         let t = Instant::now();
-        run(&s, &dir, &RunOptions::default())?;
+        let opts = RunOptions {
+            specimen_cache: Some(out.join(SPECIMEN_CACHE)),
+            ..RunOptions::default()
+        };
+        run(&s, &dir, &opts)?;
         let _ = std::fs::write(
             dir.join("run_time_s.txt"),
             format!("{:.1}\n", t.elapsed().as_secs_f64()),

@@ -4,6 +4,7 @@
 //! default: the paper's value where it gives one, the spec's choice where it does not.
 //! Built-in presets cover every case of the paper (spec §8.1).
 
+pub mod cache;
 pub mod presets;
 pub mod run;
 

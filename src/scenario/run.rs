@@ -60,6 +60,10 @@ pub struct RunOptions {
     pub stop_after_iterations: Option<u64>,
     /// No progress bar or log lines on the terminal.
     pub quiet: bool,
+    /// Folder of prepared specimens ([`super::cache`]): a run whose seed, material, specimen
+    /// and loading match an entry starts from it instead of preparing; one that does not
+    /// stores its drilled specimen there. `None`: always prepare, store nothing.
+    pub specimen_cache: Option<PathBuf>,
 }
 
 static INTERRUPTED: AtomicBool = AtomicBool::new(false);
@@ -265,10 +269,31 @@ pub fn resume(dir: &Path, opts: &RunOptions) -> Result<Summary, RunError> {
     drive(&scn, dir, Some(ck), opts)
 }
 
-fn prepare(scn: &Scenario, log: &Log) -> Result<Specimen, RunError> {
+fn prepare(scn: &Scenario, log: &Log, cache: Option<&Path>) -> Result<Specimen, RunError> {
     if let Some(path) = &scn.specimen.load_from {
         log.line(&format!("[specimen] loading {path}"));
         return Ok(Specimen::load(Path::new(path))?);
+    }
+    if let Some(dir) = cache {
+        let t = Instant::now();
+        if let Some(mut spec) = super::cache::lookup(dir, scn) {
+            let (path, _) = super::cache::entry(dir, scn);
+            let prepared: f64 = spec.log.iter().map(|r| r.seconds).sum();
+            log.line(&format!("[specimen] from the cache: {}", path.display()));
+            spec.log.push(specimen::StageRecord {
+                stage: "cache".into(),
+                steps: 0,
+                seconds: t.elapsed().as_secs_f64(),
+                detail: format!(
+                    "loaded from {} (its preparation took {prepared:.1} s)",
+                    path.display()
+                ),
+            });
+            return Ok(spec);
+        }
+        let spec = prepare(scn, log, None)?;
+        super::cache::store(dir, scn, &spec).map_err(io(dir))?;
+        return Ok(spec);
     }
     let mut spec = specimen::generate(&scn.generation())?;
     let crit = scn.criterion();
@@ -310,7 +335,7 @@ fn drive(
         }
         None => {
             log.line(&format!("[run] {} → {}", scn.run.name, dir.display()));
-            let spec = prepare(scn, &log)?;
+            let spec = prepare(scn, &log, opts.specimen_cache.as_deref())?;
             let p = dir.join("specimen.log");
             let mut text = String::new();
             for r in &spec.log {
