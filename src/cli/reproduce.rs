@@ -27,16 +27,14 @@ pub struct ReproduceArgs {
     /// for one session. The report labels it and estimates the whole length's run time.
     #[arg(long)]
     fraction: Option<f64>,
-    /// Only re-write report.md from the finished cases.
+    /// Only re-write report.md (and the sweep figures) from the finished cases.
     #[arg(long)]
     report_only: bool,
 }
 
 pub fn run(a: ReproduceArgs) -> anyhow::Result<()> {
     if a.report_only {
-        let text = sanding::reproduce::report_text(&a.out, a.quick);
-        let p = a.out.join("report.md");
-        sanding::fsutil::write_atomic(&p, text.as_bytes())?;
+        let p = sanding::reproduce::write_report(&a.out, a.quick)?;
         println!("{}", p.display());
         return Ok(());
     }

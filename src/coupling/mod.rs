@@ -365,6 +365,11 @@ impl Coupled {
         }
     }
 
+    /// Balls in each block's measurement sphere now.
+    pub fn sphere_counts(&self) -> Vec<u32> {
+        self.counts()
+    }
+
     fn counts(&self) -> Vec<u32> {
         self.spheres
             .count_and_strain_rate(&self.view())

@@ -278,6 +278,84 @@ impl Figure for SandFigure<'_> {
     }
 }
 
+// ---------------------------------------------------------------- sweep
+
+/// Cumulative produced sand (g) against flow time (s) for the runs of a sweep, one curve
+/// per value, as in the paper's Fig. 12 (DEM steps per iteration), Fig. 13 (sanded-zone
+/// permeability) and Fig. 17 (outer pressure). Time starts at each run's first flow
+/// iteration's start, so runs with different time steps line up.
+#[derive(Debug, Clone)]
+pub struct SweepSandFigure {
+    /// (legend label, [(flow time s, produced mass g)]) per run.
+    pub runs: Vec<(String, Vec<(f64, f64)>)>,
+    /// Figure title.
+    pub title: String,
+}
+
+/// Ten distinguishable line colours (Tableau 10).
+const LINE_COLOURS: [RGBColor; 10] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+    RGBColor(188, 189, 34),
+    RGBColor(23, 190, 207),
+];
+
+impl Figure for SweepSandFigure {
+    fn size(&self) -> (u32, u32) {
+        (1000, 650)
+    }
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult {
+        let area = root.titled(&self.title, font(CAPTION)).map_err(err)?;
+        let all = || self.runs.iter().flat_map(|r| r.1.iter());
+        let t = range(all().map(|p| p.0).chain([0.0]));
+        let y = pad(range(all().map(|p| p.1).chain([0.0])), 0.05);
+        let mut chart = ChartBuilder::on(&area)
+            .margin(12)
+            .margin_right(30)
+            .x_label_area_size(50)
+            .y_label_area_size(90)
+            .build_cartesian_2d(t.0..t.1, y.0..y.1)
+            .map_err(err)?;
+        chart
+            .configure_mesh()
+            .x_desc("flow time (s)")
+            .y_desc("cumulative produced sand (g)")
+            .axis_desc_style(font(LABEL))
+            .label_style(font(TICK))
+            .light_line_style(RGBColor(235, 235, 235))
+            .draw()
+            .map_err(err)?;
+        for (i, (label, data)) in self.runs.iter().enumerate() {
+            let colour = LINE_COLOURS[i % LINE_COLOURS.len()];
+            chart
+                .draw_series(LineSeries::new(
+                    std::iter::once((0.0, 0.0)).chain(data.iter().copied()),
+                    colour.stroke_width(2),
+                ))
+                .map_err(err)?
+                .label(label.clone())
+                .legend(move |(x, yy)| {
+                    PathElement::new([(x, yy), (x + 20, yy)], colour.stroke_width(2))
+                });
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperLeft)
+            .label_font(font(LEGEND))
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .draw()
+            .map_err(err)?;
+        Ok(())
+    }
+}
+
 // ---------------------------------------------------------------- crack map
 
 /// A horizontal section of the broken bonds in a z-slab (paper Fig. 14, 20): tension red,

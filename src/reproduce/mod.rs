@@ -167,8 +167,15 @@ pub fn reproduce(out: &Path, o: &ReproduceOptions) -> Result<PathBuf, RunError> 
             );
         }
     }
+    write_report(out, o.quick)
+}
+
+/// Draws the sweep figures ([`sweep_figures`]) and writes `out/report.md` from the finished
+/// cases (`sanding reproduce` and `--report-only`).
+pub fn write_report(out: &Path, quick_mode: bool) -> Result<PathBuf, RunError> {
+    sweep_figures(out)?;
     let report = out.join("report.md");
-    crate::fsutil::write_atomic(&report, report_text(out, o.quick).as_bytes())
+    crate::fsutil::write_atomic(&report, report_text(out, quick_mode).as_bytes())
         .map_err(|e| RunError::Refused(format!("{}: {e}", report.display())))?;
     Ok(report)
 }
@@ -287,6 +294,139 @@ fn onset_line(s: &Scenario, dir: &Path) -> Option<String> {
             .join(", "),
         s.schedule.len()
     ))
+}
+
+/// Cumulative produced sand against flow time for each finished run of a sweep:
+/// (label, [(flow time s, mass g)]). Flow time starts at the first iteration's start (its
+/// end time less `dem_steps_per_iteration` × its Δt), so runs with different Δt line up.
+fn sweep_curves(runs: &[(String, PathBuf)]) -> Vec<(String, Vec<(f64, f64)>)> {
+    #[derive(serde::Deserialize)]
+    struct Row {
+        time_s: f64,
+        produced_mass_g: f64,
+        dt_s: f64,
+    }
+    let mut out = Vec::new();
+    for (label, d) in runs {
+        if !d.join("summary.json").exists() {
+            continue;
+        }
+        let Ok(rows) = crate::output::table::read_csv::<Row>(&d.join("series.csv")) else {
+            continue;
+        };
+        let Some(first) = rows.first() else { continue };
+        let n = std::fs::read_to_string(d.join("scenario.toml"))
+            .ok()
+            .and_then(|t| Scenario::from_toml(&t).ok())
+            .map_or(0, |s| s.flow.dem_steps_per_iteration);
+        let t0 = first.time_s - n as f64 * first.dt_s;
+        let pts = rows
+            .iter()
+            .map(|r| (r.time_s - t0, r.produced_mass_g))
+            .collect();
+        out.push((label.replace('=', " = "), pts));
+    }
+    out
+}
+
+/// Draws `CASE/sand-sweep.png` (and `.svg`) for every sweep case with two or more finished
+/// runs: the paper's Fig. 12, 13 and 17 (produced sand against time, one curve per value).
+pub fn sweep_figures(out: &Path) -> Result<Vec<PathBuf>, RunError> {
+    use crate::output::plot::{Figure, SweepSandFigure};
+    let mut made = Vec::new();
+    for (name, fig, _) in CASES {
+        let dir = out.join(name);
+        let Some(s) = std::fs::read_to_string(dir.join("scenario.toml"))
+            .ok()
+            .and_then(|t| Scenario::from_toml(&t).ok())
+        else {
+            continue;
+        };
+        let Some(w) = &s.sweep else { continue };
+        let runs: Vec<(String, PathBuf)> = s
+            .expand()?
+            .into_iter()
+            .map(|(sub, _)| (sub.clone(), dir.join(sub)))
+            .collect();
+        let curves = sweep_curves(&runs);
+        if curves.len() < 2 {
+            continue;
+        }
+        let f = SweepSandFigure {
+            runs: curves,
+            title: format!(
+                "{name} ({fig}): sand per {}",
+                w.key.rsplit('.').next().unwrap_or(&w.key)
+            ),
+        };
+        made.extend(f.save(&dir.join("sand-sweep"))?);
+    }
+    Ok(made)
+}
+
+/// The sensitivity studies (Fig. 12, 13, §4.2): produced mass per value and its spread,
+/// and for the sphere-size study the balls per measurement sphere.
+fn sensitivity_line(key: &str, runs: &[(String, PathBuf)]) -> Option<String> {
+    let mut pts: Vec<(String, f64, serde_json::Value)> = Vec::new();
+    for (label, d) in runs {
+        let v = summary(d)?;
+        let value = label
+            .split_once('=')
+            .map_or(label.as_str(), |x| x.1)
+            .to_string();
+        pts.push((value, v["produced_mass_g"].as_f64()?, v));
+    }
+    let spread = |p: &[&(String, f64, serde_json::Value)]| {
+        let lo = p.iter().map(|x| x.1).fold(f64::INFINITY, f64::min);
+        let hi = p.iter().map(|x| x.1).fold(0.0, f64::max);
+        (hi - lo) / (0.5 * (hi + lo)).max(1e-12)
+    };
+    let all: Vec<_> = pts.iter().collect();
+    let masses = pts
+        .iter()
+        .map(|(k, m, _)| format!("{k}: {m:.3} g"))
+        .collect::<Vec<_>>()
+        .join(", ");
+    let mut line = format!(
+        "Produced mass per value of `{key}`: {masses}; spread (max − min)/mean {:.1} %.",
+        100.0 * spread(&all)
+    );
+    match key {
+        "flow.k_sanded_darcy" => {
+            let above: Vec<_> = pts
+                .iter()
+                .filter(|p| p.0.parse::<f64>().is_ok_and(|k| k >= 50.0))
+                .collect();
+            if above.len() >= 2 {
+                let _ = write!(
+                    line,
+                    " For k ≥ 50 D (the paper: insensitive there) the spread is {:.1} %.",
+                    100.0 * spread(&above)
+                );
+            }
+        }
+        "flow.sphere_sizing" => {
+            let counts = pts
+                .iter()
+                .map(|(k, _, v)| {
+                    format!(
+                        "{k}: min {}, median {}",
+                        int(v, "sphere_balls_min"),
+                        v["sphere_balls_median"]
+                            .as_f64()
+                            .map_or("—".into(), |x| format!("{x:.0}"))
+                    )
+                })
+                .collect::<Vec<_>>()
+                .join("; ");
+            let _ = write!(
+                line,
+                " Balls per measurement sphere at the end of the run (the paper asks for ≥ 6; spheres at the hole lose balls to production): {counts}."
+            );
+        }
+        _ => {}
+    }
+    Some(line)
 }
 
 /// For a case run for a fraction of its physical time: the label and what the whole length
@@ -503,6 +643,11 @@ pub fn report_text(out: &Path, quick_mode: bool) -> String {
                 let _ = writeln!(r, "\n{line}");
             }
         }
+        if let Some(w) = s.sweep.as_ref().filter(|w| w.key.starts_with("flow.")) {
+            if let Some(line) = sensitivity_line(&w.key, &runs) {
+                let _ = writeln!(r, "\n{line}");
+            }
+        }
         if s.schedule.len() > 1 {
             if let Some(line) = onset_line(&s, &dir) {
                 let _ = writeln!(r, "\n{line}");
@@ -562,8 +707,33 @@ pub fn report_text(out: &Path, quick_mode: bool) -> String {
             rel("cracks.png"),
             rel("rings.png")
         );
+        if dir.join("sand-sweep.png").exists() {
+            let _ = writeln!(
+                r,
+                "\nAll runs: [produced sand against flow time, one curve per value]({name}/sand-sweep.png)"
+            );
+        }
         if !t.is_empty() {
-            let _ = writeln!(r, "\nRun time: {} s.", t.trim());
+            let cached = runs.iter().filter(|(_, d)| {
+                std::fs::read_to_string(d.join("specimen.log"))
+                    .is_ok_and(|l| l.contains("\ncache\t"))
+            });
+            let n = cached.count();
+            let _ = writeln!(
+                r,
+                "\nRun time: {} s.{}",
+                t.trim(),
+                if n > 0 {
+                    format!(
+                        " {n} of {} runs started from the cached specimen of an earlier run with the same \
+                         seed, material, specimen and loading (`{SPECIMEN_CACHE}/`; bit-identical to preparing \
+                         it), so their preparation is not in this time.",
+                        runs.len()
+                    )
+                } else {
+                    String::new()
+                }
+            );
         }
         if let Some(line) = fraction_line(&dir, &runs) {
             let _ = writeln!(r, "\n{line}");

@@ -137,6 +137,11 @@ pub struct Summary {
     pub flow_wall_time_s: f64,
     /// DEM steps of the coupled iterations; with `flow_wall_time_s`, the flow phase's speed.
     pub flow_steps: u64,
+    /// Balls in the fewest-filled measurement sphere of the flow grid at the end of the run
+    /// (paper §4.2: a sphere needs ≥ 6 balls); spheres at the hole lose balls to production.
+    pub sphere_balls_min: Option<u32>,
+    /// Median balls per measurement sphere of the flow grid at the end of the run.
+    pub sphere_balls_median: Option<f64>,
 }
 
 struct Log {
@@ -885,6 +890,8 @@ fn summary(
         ),
         None => (0.0, 0.0, 0, sim.broken[0], sim.broken[1]),
     };
+    let mut counts = c.map_or(Vec::new(), |c| c.sphere_counts());
+    counts.sort_unstable();
     Summary {
         name: scn.run.name.clone(),
         version: env!("CARGO_PKG_VERSION").into(),
@@ -908,6 +915,11 @@ fn summary(
         drill_time_s: spec.drill_time,
         flow_wall_time_s: extra.flow_wall_time,
         flow_steps: extra.flow_steps,
+        sphere_balls_min: counts.first().copied(),
+        sphere_balls_median: (!counts.is_empty()).then(|| {
+            let n = counts.len();
+            0.5 * (counts[(n - 1) / 2] + counts[n / 2]) as f64
+        }),
     }
 }
 

@@ -167,6 +167,21 @@ fn every_figure_draws() {
     };
     check_files(&f.save(&dir.join("rings")).unwrap());
 
+    let runs = [0.1, 10.0, 15.0]
+        .iter()
+        .map(|&p0: &f64| {
+            let pts = (1..=5)
+                .map(|i| (i as f64 * 1e-3, p0.sqrt() * i as f64 * 0.1))
+                .collect();
+            (format!("p0_mpa = {p0}"), pts)
+        })
+        .collect();
+    let f = SweepSandFigure {
+        runs,
+        title: "block-pressure-series (Fig. 17): sand per p0_mpa".into(),
+    };
+    check_files(&f.save(&dir.join("sand-sweep")).unwrap());
+
     if cleanup {
         std::fs::remove_dir_all(&dir).unwrap();
     }
