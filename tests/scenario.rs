@@ -155,6 +155,30 @@ fn run_end_to_end_writes_every_output() {
         assert!(summary.get(k).is_some(), "summary.json lacks {k}");
     }
     let g = |k: &str| summary[k].as_f64().unwrap();
+    // Stage timers of the flow phase: every stage is timed, and the parts of the DEM steps
+    // and of the iterations add up to no more than the wall time they are parts of.
+    let st = summary["flow_stage_seconds"].as_object().unwrap();
+    let stage = |k: &str| st[k].as_f64().unwrap_or_else(|| panic!("no stage {k}"));
+    let dem_parts: f64 = st
+        .iter()
+        .filter(|(k, _)| k.starts_with("dem_"))
+        .map(|(_, v)| v.as_f64().unwrap())
+        .sum();
+    assert_eq!(st.len(), 6 + 7, "{st:?}");
+    assert!(dem_parts > 0.0 && dem_parts <= stage("dem") * 1.001 + 1e-3);
+    let coupling: f64 = [
+        "update_blocks",
+        "pressure_solve",
+        "seepage",
+        "dem",
+        "strain",
+        "production",
+    ]
+    .iter()
+    .map(|k| stage(k))
+    .sum();
+    assert!(coupling <= g("flow_wall_time_s") * 1.001 + 1e-3);
+    assert!(g("sphere_balls_min") <= g("sphere_balls_median"));
     let total = g("remaining_mass_g")
         + g("drilled_mass_g")
         + g("produced_mass_g")

@@ -9,6 +9,8 @@ mod production;
 
 pub use production::{ProducedGrain, ProductionRule};
 
+use std::time::Instant;
+
 use glam::DVec2;
 use serde::{Deserialize, Serialize};
 
@@ -196,8 +198,29 @@ pub struct Coupled {
     pub grid: Grid,
     pub field: PressureField,
     pub state: CouplingState,
+    /// Wall-clock seconds per stage of [`Coupled::iterate`] since this model was built or
+    /// restored (not checkpointed); the DEM steps' own stages are in `spec.sim.times`.
+    pub times: CouplingTimes,
     solver: DarcySolver,
     spheres: MeasureSet,
+}
+
+/// Seconds spent in each stage of the coupling iterations (spec §6.8), besides the DEM
+/// steps: what the flow phase costs on top of the DEM.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct CouplingTimes {
+    /// Block permeability and porosity update from the spheres (spec §6.6).
+    pub update_blocks: f64,
+    /// Pressure solve (spec §6.3).
+    pub pressure_solve: f64,
+    /// Seepage forces into the balls' body forces (Eq. 8–12).
+    pub seepage: f64,
+    /// The DEM steps.
+    pub dem: f64,
+    /// Sphere counts and strain rates sampled for Eq. 14.
+    pub strain: f64,
+    /// Sand production checks and removal (spec §6.7).
+    pub production: f64,
 }
 
 impl Coupled {
@@ -313,6 +336,7 @@ impl Coupled {
             grid,
             field,
             state,
+            times: CouplingTimes::default(),
             solver,
             spheres,
         };
@@ -331,11 +355,14 @@ impl Coupled {
         let step = state.schedule[state.load_step.min(state.schedule.len() - 1)];
         field.p_outer = step.p0;
         let spheres = block_spheres(&grid, state.params.sphere_sizing);
+        let mut spec = spec;
+        spec.sim.times = Default::default();
         Ok(Coupled {
             spec,
             grid,
             field,
             state,
+            times: CouplingTimes::default(),
             solver,
             spheres,
         })
@@ -479,11 +506,20 @@ impl Coupled {
         }
         let prm = self.state.params.clone();
         let nb = self.grid.n_blocks();
+        let mut clock = Instant::now();
+        let mut lap = |slot: &mut f64| {
+            let now = Instant::now();
+            *slot += (now - clock).as_secs_f64();
+            clock = now;
+        };
         if !self.state.flow_on {
             self.start_flow()?;
+            // The DEM stage timers count the flow phase's steps only.
+            self.spec.sim.times = Default::default();
         } else {
             self.update_blocks()?;
         }
+        lap(&mut self.times.update_blocks);
         // Time step recomputed each iteration and held constant within it (spec §3).
         self.spec.sim.update_timestep();
         let dt = self.spec.sim.dt;
@@ -512,6 +548,7 @@ impl Coupled {
             .step(&self.grid, dt_f, rates, p_in, p_out, &mut self.field)?;
         self.state.last_flow_rate = q.inner;
         self.state.prev_porosity.clone_from(&self.grid.porosity);
+        lap(&mut self.times.pressure_solve);
 
         // N DEM steps with seepage forces at the current positions.
         let mut eps = vec![0.0; nb];
@@ -519,8 +556,10 @@ impl Coupled {
         for k in 1..=n {
             if (k - 1) % prm.seepage_interval == 0 {
                 self.apply_seepage(k == 1)?;
+                lap(&mut self.times.seepage);
             }
             self.spec.sim.step()?;
+            lap(&mut self.times.dem);
             if k % prm.strain_interval == 0 {
                 let cs = self.spheres.count_and_strain_rate(&self.view());
                 for (b, c) in cs.iter().enumerate() {
@@ -528,10 +567,12 @@ impl Coupled {
                         eps[b] += r * prm.strain_interval as f64 * dt;
                     }
                 }
+                lap(&mut self.times.strain);
             }
             if k % prm.production_interval == 0 || k == n {
                 let (m, _) = self.produce()?;
                 self.state.produced_mass += m;
+                lap(&mut self.times.production);
             }
         }
         for ((acc, blk), e) in self

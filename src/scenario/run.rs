@@ -142,6 +142,11 @@ pub struct Summary {
     pub sphere_balls_min: Option<u32>,
     /// Median balls per measurement sphere of the flow grid at the end of the run.
     pub sphere_balls_median: Option<f64>,
+    /// Wall-clock seconds per stage of the flow phase since the run started or resumed
+    /// (issue 7's stage timers in every run): the coupling stages (`update_blocks`,
+    /// `pressure_solve`, `seepage`, `dem`, `strain`, `production`) and, within `dem`, the
+    /// DEM stages of `step()` (`dem_neighbours`, `dem_contacts`, …).
+    pub flow_stage_seconds: Option<serde_json::Map<String, serde_json::Value>>,
 }
 
 struct Log {
@@ -890,6 +895,16 @@ fn summary(
         ),
         None => (0.0, 0.0, 0, sim.broken[0], sim.broken[1]),
     };
+    let stages = c.map(|c| {
+        let mut m = match serde_json::to_value(c.times) {
+            Ok(serde_json::Value::Object(m)) => m,
+            _ => serde_json::Map::new(),
+        };
+        for (k, v) in c.spec.sim.times.named() {
+            m.insert(format!("dem_{k}"), v.into());
+        }
+        m
+    });
     let mut counts = c.map_or(Vec::new(), |c| c.sphere_counts());
     counts.sort_unstable();
     Summary {
@@ -915,6 +930,7 @@ fn summary(
         drill_time_s: spec.drill_time,
         flow_wall_time_s: extra.flow_wall_time,
         flow_steps: extra.flow_steps,
+        flow_stage_seconds: stages,
         sphere_balls_min: counts.first().copied(),
         sphere_balls_median: (!counts.is_empty()).then(|| {
             let n = counts.len();
