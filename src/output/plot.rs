@@ -107,6 +107,40 @@ fn font(size: u32) -> TextStyle<'static> {
 }
 
 /// (min, max) of finite values, widened when degenerate so that an axis can be drawn.
+/// A chart with f64 axes on any backend.
+type Chart<'a, DB> = ChartContext<
+    'a,
+    DB,
+    Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+>;
+
+/// Draws a labelled 2-px line into `chart` (its legend entry a short segment).
+fn labelled_line<'a, DB: DrawingBackend + 'a>(
+    chart: &mut Chart<'a, DB>,
+    points: impl IntoIterator<Item = (f64, f64)>,
+    colour: RGBColor,
+    label: String,
+) -> DrawResult {
+    chart
+        .draw_series(LineSeries::new(points, colour.stroke_width(2)))
+        .map_err(err)?
+        .label(label)
+        .legend(move |(x, yy)| PathElement::new([(x, yy), (x + 20, yy)], colour.stroke_width(2)));
+    Ok(())
+}
+
+/// The legend box of the figures' line charts, upper left.
+fn legend_box<'a, DB: DrawingBackend + 'a>(chart: &mut Chart<'a, DB>) -> DrawResult {
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
+        .label_font(font(LEGEND))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()
+        .map_err(err)
+}
+
 fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
     for v in values.filter(|v| v.is_finite()) {
@@ -255,24 +289,8 @@ impl Figure for SandFigure<'_> {
                         .map_err(err)?;
                 }
             }
-            chart
-                .draw_series(LineSeries::new(
-                    data.iter().copied(),
-                    colour.stroke_width(2),
-                ))
-                .map_err(err)?
-                .label(name)
-                .legend(move |(x, yy)| {
-                    PathElement::new([(x, yy), (x + 20, yy)], colour.stroke_width(2))
-                });
-            chart
-                .configure_series_labels()
-                .position(SeriesLabelPosition::UpperLeft)
-                .label_font(font(LEGEND))
-                .background_style(WHITE.mix(0.85))
-                .border_style(BLACK)
-                .draw()
-                .map_err(err)?;
+            labelled_line(&mut chart, data.iter().copied(), colour, name.into())?;
+            legend_box(&mut chart)?;
         }
         Ok(())
     }
@@ -333,26 +351,10 @@ impl Figure for SweepSandFigure {
             .map_err(err)?;
         for (i, (label, data)) in self.runs.iter().enumerate() {
             let colour = LINE_COLOURS[i % LINE_COLOURS.len()];
-            chart
-                .draw_series(LineSeries::new(
-                    std::iter::once((0.0, 0.0)).chain(data.iter().copied()),
-                    colour.stroke_width(2),
-                ))
-                .map_err(err)?
-                .label(label.clone())
-                .legend(move |(x, yy)| {
-                    PathElement::new([(x, yy), (x + 20, yy)], colour.stroke_width(2))
-                });
+            let points = std::iter::once((0.0, 0.0)).chain(data.iter().copied());
+            labelled_line(&mut chart, points, colour, label.clone())?;
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperLeft)
-            .label_font(font(LEGEND))
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .draw()
-            .map_err(err)?;
-        Ok(())
+        legend_box(&mut chart)
     }
 }
 
