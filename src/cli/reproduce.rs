@@ -17,8 +17,9 @@ pub struct ReproduceArgs {
     /// Output folder.
     #[arg(long, default_value = "reproduction")]
     out: PathBuf,
-    /// Only this case (a preset name, e.g. twc-dry).
-    #[arg(long)]
+    /// Only these cases, comma separated (preset names, e.g. twc-dry or
+    /// sens-k-sanded,sens-sphere-size); they run in the report's order.
+    #[arg(long, value_name = "NAME[,NAME...]")]
     case: Option<String>,
     /// Worker threads (default: all cores).
     #[arg(long)]

@@ -100,7 +100,7 @@ pub const SPECIMEN_CACHE: &str = "specimen-cache";
 pub struct ReproduceOptions {
     /// Reduced versions ([`quick`]).
     pub quick: bool,
-    /// Only this case.
+    /// Only these cases (comma separated preset names), in the report's order.
     pub only: Option<String>,
     /// Fraction (0, 1] of each load step's physical time (`max_time_s`) to run, for full cases
     /// too long for one session (issue 10). The report labels the fraction and says what the
@@ -110,10 +110,14 @@ pub struct ReproduceOptions {
 
 /// Runs the chosen cases into `out/CASE/` and writes `out/report.md`.
 pub fn reproduce(out: &Path, o: &ReproduceOptions) -> Result<PathBuf, RunError> {
-    if let Some(c) = &o.only {
-        if !CASES.iter().any(|k| k.0 == c) {
+    let chosen: Option<Vec<&str>> = o
+        .only
+        .as_deref()
+        .map(|c| c.split(',').map(str::trim).collect());
+    for c in chosen.iter().flatten() {
+        if !CASES.iter().any(|k| k.0 == *c) {
             return Err(RunError::Refused(format!(
-                "no case {c:?}; cases: {}",
+                "--case: no case {c:?}; cases: {}",
                 CASES.iter().map(|k| k.0).collect::<Vec<_>>().join(", ")
             )));
         }
@@ -128,7 +132,7 @@ pub fn reproduce(out: &Path, o: &ReproduceOptions) -> Result<PathBuf, RunError> 
     std::fs::create_dir_all(out)
         .map_err(|e| RunError::Refused(format!("{}: {e}", out.display())))?;
     for (name, _, _) in CASES {
-        if o.only.as_deref().is_some_and(|c| c != *name) {
+        if chosen.as_ref().is_some_and(|c| !c.contains(name)) {
             continue;
         }
         let dir = out.join(name);
@@ -741,4 +745,22 @@ pub fn report_text(out: &Path, quick_mode: bool) -> String {
         let _ = writeln!(r);
     }
     r
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A wrong name in a `--case` list is refused before anything runs or is written.
+    #[test]
+    fn unknown_case_in_a_list_is_refused_and_writes_nothing() {
+        let out = std::env::temp_dir().join(format!("sanding-repro-bad-{}", std::process::id()));
+        let o = ReproduceOptions {
+            only: Some("twc-dry, nope".into()),
+            ..ReproduceOptions::default()
+        };
+        let e = reproduce(&out, &o).unwrap_err().to_string();
+        assert!(e.contains("\"nope\"") && e.contains("sens-k-sanded"), "{e}");
+        assert!(!out.exists());
+    }
 }
