@@ -241,8 +241,31 @@ fn p0_series_line(runs: &[(String, PathBuf)]) -> Option<String> {
         ),
         _ => String::new(),
     };
+    // Whether sanding has stopped: the mass produced in the second half of each run.
+    let late: Vec<String> = sweep_curves(runs)
+        .iter()
+        .filter_map(|(label, pts)| {
+            let (t_end, m_end) = *pts.last()?;
+            let m_half = pts
+                .iter()
+                .take_while(|p| p.0 <= 0.5 * t_end)
+                .last()
+                .map_or(0.0, |p| p.1);
+            let p0 = label.split(" = ").nth(1)?;
+            Some(format!("{p0} MPa: {:.3} g", m_end - m_half))
+        })
+        .collect();
+    let late = if late.is_empty() {
+        String::new()
+    } else {
+        format!(
+            " Produced in the second half of the flow time (from the last record at or before \
+             its midpoint to the end): {}.",
+            late.join(", ")
+        )
+    };
     Some(format!(
-        "Produced mass against P0: {} ({}).{jump}",
+        "Produced mass against P0: {} ({}).{jump}{late}",
         if rising {
             "rises at every step"
         } else {
