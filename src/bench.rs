@@ -157,14 +157,17 @@ pub fn prepare(
     Ok(sim)
 }
 
-/// Runs one case on a copy of `base`: `warmup` untimed steps, then `steps` timed ones.
+/// Runs one case on a copy of `base`: `warmup` untimed steps, then `steps` timed ones, on
+/// the fused or (`split_stages`) the split path of stages 5–7.
 pub fn run_case(
     base: &Simulation,
     bonded: bool,
     warmup: u64,
     steps: u64,
+    split_stages: bool,
 ) -> Result<BenchResult, DemError> {
     let mut sim = base.clone();
+    sim.split_stages = split_stages;
     if bonded {
         sim.bond_random_contacts(0.3, (1e-3, 1.0), 1e-9, &BondMaterial::default())?;
         let crit = sim.critical_timestep() * sim.params.timestep_safety;

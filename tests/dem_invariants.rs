@@ -278,6 +278,60 @@ fn deterministic_across_threads_and_resume() {
     assert!(resumed.to_bytes() == one.to_bytes(), "resumed run differs");
 }
 
+/// The fused pass of stages 5–7 (the default) and the split one (three passes, each timed)
+/// give the same bytes: same sums in the same order. The script has walls moving in, bond
+/// breaks, deletion, reordering, and body forces and gravity on every ball.
+#[test]
+fn fused_and_split_stages_are_bit_identical() {
+    let base = {
+        let mut s = small_packing(1500, 12);
+        s.bond_random_contacts(
+            0.3,
+            (1e-3, 1.0),
+            1e-9,
+            &BondMaterial {
+                tensile_strength: 2e6,
+                shear_strength: 5e6,
+                ..BondMaterial::default()
+            },
+        )
+        .unwrap();
+        s.walls[5].velocity = 0.05;
+        s.walls[0].velocity = -0.05;
+        s.params.gravity = DVec3::new(0.0, 0.0, -9.81);
+        let mut rng = Pcg64::seed_from_u64(5);
+        for f in &mut s.particles.body_force {
+            *f = DVec3::new(rng.gen_range(-1e-3..1e-3), 0.0, rng.gen_range(0.0..1e-3));
+        }
+        s.update_timestep();
+        s
+    };
+    let run = |split: bool| {
+        run_with_threads(2, || {
+            let mut s = base.clone();
+            s.split_stages = split;
+            s.times = Default::default();
+            scripted(&mut s, 0, 400);
+            s
+        })
+    };
+    let (fused, split) = (run(false), run(true));
+    assert!(
+        fused.broken[0] + fused.broken[1] > 0,
+        "the script should break bonds"
+    );
+    assert!(
+        fused.to_bytes() == split.to_bytes(),
+        "fused and split stages differ"
+    );
+    assert!(fused.times.gather_motion > 0.0 && fused.times.gather == 0.0);
+    assert!(
+        split.times.gather > 0.0 && split.times.motion > 0.0 && split.times.gather_motion == 0.0,
+        "{:?}",
+        split.times
+    );
+}
+
 /// A state file of another version, or a truncated one, is refused with a clear message.
 #[test]
 fn state_file_version_and_truncation_are_refused() {

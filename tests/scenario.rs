@@ -164,7 +164,7 @@ fn run_end_to_end_writes_every_output() {
         .filter(|(k, _)| k.starts_with("dem_"))
         .map(|(_, v)| v.as_f64().unwrap())
         .sum();
-    assert_eq!(st.len(), 6 + 7, "{st:?}");
+    assert_eq!(st.len(), 6 + 8, "{st:?}");
     assert!(dem_parts > 0.0 && dem_parts <= stage("dem") * 1.001 + 1e-3);
     let coupling: f64 = [
         "update_blocks",

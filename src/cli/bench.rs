@@ -70,6 +70,11 @@ pub struct BenchArgs {
     /// --packing file's folder, else `../shared/bench`.
     #[arg(long, value_name = "DIR")]
     liggghts_input: Option<PathBuf>,
+    /// Time the gather, body-force and motion stages separately (three passes over the
+    /// balls, bit-identical results) instead of the default fused single pass, to see
+    /// where that time goes; the fused pass is faster.
+    #[arg(long)]
+    split_stages: bool,
 }
 
 fn parse_box(s: &str) -> anyhow::Result<(DVec3, DVec3)> {
@@ -133,7 +138,7 @@ pub fn run(a: BenchArgs) -> anyhow::Result<()> {
         };
         let mut linear_rate = None;
         for &bonded in cases {
-            let r = run_case(&base, bonded, a.warmup, a.steps)?;
+            let r = run_case(&base, bonded, a.warmup, a.steps, a.split_stages)?;
             if !bonded {
                 linear_rate = Some(r.particle_steps_per_s);
             }
@@ -158,9 +163,9 @@ pub fn run(a: BenchArgs) -> anyhow::Result<()> {
                 }
                 println!("  particle-steps/s     {:.3e}", r.particle_steps_per_s);
                 let total: f64 = r.stage_seconds.values().sum();
-                for (k, v) in &r.stage_seconds {
+                for (k, v) in r.stage_seconds.iter().filter(|s| *s.1 > 0.0) {
                     println!(
-                        "  stage {k:<14} {:>8.3} s ({:>4.1} %)",
+                        "  stage {k:<18} {:>8.3} s ({:>4.1} %)",
                         v,
                         100.0 * v / total.max(1e-300)
                     );

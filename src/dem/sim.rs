@@ -25,23 +25,23 @@ pub struct StageTimes {
     pub contacts: f64,
     pub bonds: f64,
     pub walls: f64,
+    /// Stages 5–7 of the split path ([`Simulation::split_stages`]).
     pub gather: f64,
     pub body_forces: f64,
     pub motion: f64,
+    /// Stages 5–7 fused into one per-ball pass (the default path): the gather of pair,
+    /// bond and wall forces, body forces and gravity, damping and leap-frog motion, then
+    /// the walls move.
+    pub gather_motion: f64,
 }
 
 impl StageTimes {
     pub fn total(&self) -> f64 {
-        self.neighbours
-            + self.contacts
-            + self.bonds
-            + self.walls
-            + self.gather
-            + self.body_forces
-            + self.motion
+        self.named().iter().map(|x| x.1).sum()
     }
-    /// (name, seconds) pairs, in stage order.
-    pub fn named(&self) -> [(&'static str, f64); 7] {
+    /// (name, seconds) pairs, in stage order; `gather`, `body_forces` and `motion` are
+    /// zero on the fused path, `gather+body+motion` on the split one.
+    pub fn named(&self) -> [(&'static str, f64); 8] {
         [
             ("neighbours", self.neighbours),
             ("contacts", self.contacts),
@@ -50,6 +50,7 @@ impl StageTimes {
             ("gather", self.gather),
             ("body_forces", self.body_forces),
             ("motion", self.motion),
+            ("gather+body+motion", self.gather_motion),
         ]
     }
 }
@@ -122,6 +123,12 @@ pub struct Simulation {
     /// Stage timers (not saved).
     #[serde(skip)]
     pub times: StageTimes,
+    /// Run stages 5–7 (gather, body forces, motion) as three passes, each with its own
+    /// timer, instead of the fused single pass. Both paths give bit-identical states
+    /// (`tests/dem_invariants.rs`); the fused one is faster (one sweep over the balls'
+    /// arrays instead of three), the split one says where that time goes. Not saved.
+    #[serde(skip)]
+    pub split_stages: bool,
 }
 
 impl Simulation {
@@ -145,6 +152,7 @@ impl Simulation {
             rng: Pcg64::seed_from_u64(seed),
             scratch: Scratch::default(),
             times: StageTimes::default(),
+            split_stages: false,
         })
     }
 
@@ -399,43 +407,62 @@ impl Simulation {
         wall_stage(&self.particles, &mut self.walls, &self.scratch.areas);
         lap(&mut self.times.walls);
 
-        // 5. gather per ball in partner-id order, then wall forces in wall order
-        gather_stage(
-            &mut self.particles,
-            &self.scratch.pair_inc,
-            &self.scratch.pair_out,
-            &self.scratch.bond_inc,
-            &self.scratch.bond_out,
-        );
-        for w in &self.walls {
-            for (&i, &f) in w.candidates.iter().zip(&w.cand_force) {
-                if f != 0.0 {
-                    let dir = w.gap(self.particles.pos[i as usize], 0.0).1;
-                    self.particles.force[i as usize] += dir * f;
+        let report = if self.split_stages {
+            // 5. gather per ball in partner-id order, then wall forces in wall order
+            gather_stage(
+                &mut self.particles,
+                &self.scratch.pair_inc,
+                &self.scratch.pair_out,
+                &self.scratch.bond_inc,
+                &self.scratch.bond_out,
+            );
+            for w in &self.walls {
+                for (&i, &f) in w.candidates.iter().zip(&w.cand_force) {
+                    if f != 0.0 {
+                        let dir = w.gap(self.particles.pos[i as usize], 0.0).1;
+                        self.particles.force[i as usize] += dir * f;
+                    }
                 }
             }
-        }
-        lap(&mut self.times.gather);
-
-        // 6. body forces (seepage from outside) and gravity
-        let g = self.params.gravity;
-        let p = &mut self.particles;
-        p.force
-            .par_iter_mut()
-            .zip(p.body_force.par_iter())
-            .zip(p.true_mass.par_iter())
-            .with_min_len(4096)
-            .for_each(|((f, &b), &m)| *f += b + g * m);
-        lap(&mut self.times.body_forces);
-
-        // 7. local damping and leap-frog motion
-        let report = motion_stage(
-            &mut self.particles,
-            &self.pos_at_rebuild,
-            self.params.local_damping,
-            self.dt,
-            self.params.max_speed,
-        );
+            lap(&mut self.times.gather);
+            // 6. body forces (seepage from outside) and gravity
+            let g = self.params.gravity;
+            let p = &mut self.particles;
+            p.force
+                .par_iter_mut()
+                .zip(p.body_force.par_iter())
+                .zip(p.true_mass.par_iter())
+                .with_min_len(4096)
+                .for_each(|((f, &b), &m)| *f += b + g * m);
+            lap(&mut self.times.body_forces);
+            // 7. local damping and leap-frog motion
+            motion_stage(
+                &mut self.particles,
+                &self.pos_at_rebuild,
+                self.params.local_damping,
+                self.dt,
+                self.params.max_speed,
+            )
+        } else {
+            // 5–7. one pass per block of balls: the same sums in the same order (gather in
+            // partner-id order, wall forces in wall order, body forces and gravity), then
+            // local damping and leap-frog motion
+            gather_motion_stage(
+                &mut self.particles,
+                GatherInputs {
+                    pair_inc: &self.scratch.pair_inc,
+                    pair_out: &self.scratch.pair_out,
+                    bond_inc: &self.scratch.bond_inc,
+                    bond_out: &self.scratch.bond_out,
+                    walls: &self.walls,
+                    pos0: &self.pos_at_rebuild,
+                },
+                self.params.gravity,
+                self.params.local_damping,
+                self.dt,
+                self.params.max_speed,
+            )
+        };
         if let Some(i) = report.bad {
             return Err(DemError::Unstable {
                 step: self.step,
@@ -453,7 +480,11 @@ impl Simulation {
         if self.walls.iter().any(|w| w.moved > half) {
             self.needs_rebuild = true;
         }
-        lap(&mut self.times.motion);
+        lap(if self.split_stages {
+            &mut self.times.motion
+        } else {
+            &mut self.times.gather_motion
+        });
 
         self.time += self.dt;
         self.step += 1;
@@ -1168,6 +1199,25 @@ struct MotionReport {
     bad: Option<usize>,
 }
 
+impl MotionReport {
+    fn none() -> Self {
+        MotionReport {
+            max_disp2: 0.0,
+            bad: None,
+        }
+    }
+    /// Largest displacement and lowest unstable index of two blocks (order-free).
+    fn merge(a: Self, b: Self) -> Self {
+        MotionReport {
+            max_disp2: a.max_disp2.max(b.max_disp2),
+            bad: match (a.bad, b.bad) {
+                (Some(x), Some(y)) => Some(x.min(y)),
+                (x, y) => x.or(y),
+            },
+        }
+    }
+}
+
 #[inline(always)]
 fn sign(v: DVec3) -> DVec3 {
     // Branch-free (velocity signs are unpredictable); 1, −1 or 0 as before (0 for NaN).
@@ -1215,17 +1265,133 @@ fn motion_stage(p: &mut Particles, pos0: &[DVec3], alpha: f64, dt: f64, vmax: f6
                 r
             },
         )
-        .reduce(
-            || MotionReport {
+        .reduce(MotionReport::none, MotionReport::merge)
+}
+
+/// The read-only inputs of [`gather_motion_stage`].
+struct GatherInputs<'a> {
+    pair_inc: &'a Incidence,
+    pair_out: &'a [PairOut],
+    bond_inc: &'a Incidence,
+    bond_out: &'a [PairOut],
+    walls: &'a [Wall],
+    pos0: &'a [DVec3],
+}
+
+/// Stages 5–7 in one parallel pass over blocks of balls. For each ball, in this order:
+/// the sum of its pair then bond entries in partner-id order (deterministic), each wall's
+/// force in wall order, then `+= body + g·m` (stage 5 and 6); `force` and `moment` are
+/// stored. Then local non-viscous damping (spec §1.4) and the centred-difference update
+/// (spec §1.5). Tracks the largest displacement since the last rebuild and the first
+/// unstable ball (by index, so the report does not depend on the thread count).
+fn gather_motion_stage(
+    p: &mut Particles,
+    inp: GatherInputs,
+    g: DVec3,
+    alpha: f64,
+    dt: f64,
+    vmax: f64,
+) -> MotionReport {
+    const CHUNK: usize = 1024;
+    let vmax2 = vmax * vmax;
+    let Particles {
+        pos,
+        vel,
+        omega,
+        force,
+        moment,
+        body_force,
+        mass,
+        inertia,
+        true_mass,
+        ..
+    } = p;
+    let n = pos.len();
+    let (body_force, mass, inertia, true_mass) =
+        (&body_force[..], &mass[..], &inertia[..], &true_mass[..]);
+    assert!(
+        vel.len() == n
+            && omega.len() == n
+            && force.len() == n
+            && moment.len() == n
+            && body_force.len() == n
+            && mass.len() == n
+            && inertia.len() == n
+            && true_mass.len() == n
+            && inp.pos0.len() == n
+            && inp.pair_inc.start.len() == n + 1
+            && inp.bond_inc.start.len() == n + 1
+    );
+    let GatherInputs {
+        pair_inc,
+        pair_out,
+        bond_inc,
+        bond_out,
+        walls,
+        pos0,
+    } = inp;
+    pos.par_chunks_mut(CHUNK)
+        .zip(vel.par_chunks_mut(CHUNK))
+        .zip(omega.par_chunks_mut(CHUNK))
+        .zip(force.par_chunks_mut(CHUNK))
+        .zip(moment.par_chunks_mut(CHUNK))
+        .enumerate()
+        .map(|(c, ((((xs, vs), ws), fs), ms))| {
+            let i0 = c * CHUNK;
+            let len = xs.len();
+            // 5a. pair and bond sums. Branch-free (the side is unpredictable):
+            // `fs + f·(−1)` is `fs − f` exactly.
+            for k in 0..len {
+                let i = i0 + k;
+                let mut fsum = DVec3::ZERO;
+                let mut msum = DVec3::ZERO;
+                for (inc, out) in [(pair_inc, pair_out), (bond_inc, bond_out)] {
+                    for &e in &inc.entries[inc.start[i] as usize..inc.start[i + 1] as usize] {
+                        let o = &out[(e >> 1) as usize];
+                        let side = (e & 1) as usize;
+                        fsum += o.f * ((2 * side) as f64 - 1.0);
+                        msum += o.moment(side);
+                    }
+                }
+                fs[k] = fsum;
+                ms[k] = msum;
+            }
+            // 5b. wall forces, wall after wall (candidates are ascending).
+            for w in walls {
+                let cand = &w.candidates;
+                let lo = cand.partition_point(|&i| (i as usize) < i0);
+                let hi = lo + cand[lo..].partition_point(|&i| (i as usize) < i0 + len);
+                for (&i, &f) in cand[lo..hi].iter().zip(&w.cand_force[lo..hi]) {
+                    if f != 0.0 {
+                        let k = i as usize - i0;
+                        let dir = w.gap(xs[k], 0.0).1;
+                        fs[k] += dir * f;
+                    }
+                }
+            }
+            // 6 and 7. body forces and gravity, damping and motion.
+            let mut r = MotionReport {
                 max_disp2: 0.0,
                 bad: None,
-            },
-            |a, b| MotionReport {
-                max_disp2: a.max_disp2.max(b.max_disp2),
-                bad: match (a.bad, b.bad) {
-                    (Some(x), Some(y)) => Some(x.min(y)),
-                    (x, y) => x.or(y),
-                },
-            },
-        )
+            };
+            for k in 0..len {
+                let i = i0 + k;
+                let (x, v, w) = (&mut xs[k], &mut vs[k], &mut ws[k]);
+                let f = fs[k] + (body_force[i] + g * true_mass[i]);
+                fs[k] = f;
+                let m = ms[k];
+                let fd = f - f.abs() * sign(*v) * alpha;
+                let md = m - m.abs() * sign(*w) * alpha;
+                *v += fd * (dt / mass[i]);
+                *w += md * (dt / inertia[i]);
+                *x += *v * dt;
+                let s2 = v.length_squared();
+                if s2.is_nan() || s2 > vmax2 || !x.is_finite() || !w.is_finite() {
+                    r.bad = Some(r.bad.map_or(i, |b| b.min(i)));
+                }
+                r.max_disp2 = r.max_disp2.max((*x - pos0[i]).length_squared());
+            }
+            r
+        })
+        .reduce(MotionReport::none, MotionReport::merge)
 }
