@@ -1,5 +1,6 @@
 //! The virtual laboratory (issue 5), on `--small` specimens (R = 6 mm, h = 12 mm, ~260
-//! balls) so that the file runs in about a minute and a half on two cores.
+//! balls) and one R10 pair for the rate check on the peak, so that the file runs in about
+//! two and a half minutes on two cores.
 
 use sanding::lab::*;
 
@@ -139,6 +140,39 @@ fn halving_the_strain_rate_changes_the_curve_little() {
         );
         e += 5e-4;
     }
+}
+
+/// Quasi-static, on the peak itself: for a bond-controlled material on a specimen large
+/// enough that its peak is not one slip event (R = 10 mm, h = 20 mm, 1,221 balls, every
+/// contact bonded, a quarter of Table 2's strengths), halving the default strain rate
+/// (1.25 → 0.625 /s) changes the UCS by less than 2 %. Measured: 18.246 → 18.133 MPa
+/// (−0.6 %). The same material at twice the default rate is where the check starts to bite:
+/// Table 2's strengths with every contact bonded gave 77.7, 82.7 and 81.9 MPa at 2.5, 1.25
+/// and 0.625 /s (README), i.e. 6 % for 2.5 → 1.25 and 1 % for 1.25 → 0.625.
+#[test]
+fn halving_the_default_rate_changes_a_bonded_peak_by_under_2pct() {
+    quiet();
+    let spec = SpecimenParams {
+        radius: 10e-3,
+        height: 20e-3,
+        ..SpecimenParams::standard()
+    };
+    let prep = prepare(&spec).unwrap();
+    let p = TestParams {
+        material: bonded_all(),
+        specimen: spec,
+        ..TestParams::default()
+    };
+    let (a, b) = at_rate_and_half(&prep, &p);
+    let d = (b.peak_stress_mpa - a.peak_stress_mpa).abs() / a.peak_stress_mpa;
+    assert!(
+        d < 0.02,
+        "UCS {:.3} MPa at {} /s, {:.3} MPa at half ({:.2} %)",
+        a.peak_stress_mpa,
+        p.strain_rate,
+        b.peak_stress_mpa,
+        100.0 * d
+    );
 }
 
 /// Table 2's material, unconfined (the hardest case for quasi-static loading): up to the
