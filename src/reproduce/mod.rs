@@ -311,15 +311,33 @@ fn onset_line(s: &Scenario, dir: &Path) -> Option<String> {
     let first = v["onset_load_step"]
         .as_u64()
         .map_or("none".to_string(), |k| format!("load step {k}"));
+    let mut per_step = vec![0usize; s.schedule.len()];
+    for r in &rows {
+        if let Some(x) = per_step.get_mut(r.load_step) {
+            *x += 1;
+        }
+    }
+    let done: Vec<usize> = per_step.into_iter().filter(|&n| n > 0).collect();
+    let (lo, hi) = (
+        done.iter().min().copied().unwrap_or(0),
+        done.iter().max().copied().unwrap_or(0),
+    );
     Some(format!(
         "Produced mass per stress level σ'H/σ'h MPa (paper: onset at σ' = 30 MPa, massive at the last): {}. \
-         First produced grain: {first} of {}.",
+         First produced grain: {first} of {}. Coupling iterations per load step: {} (a load step \
+         ends when steady, {} consecutive iterations within tolerance, or at its time limit).",
         levels
             .iter()
             .map(|(k, m)| format!("{k}: {m:.3} g"))
             .collect::<Vec<_>>()
             .join(", "),
-        s.schedule.len()
+        s.schedule.len(),
+        if lo == hi {
+            format!("{lo}")
+        } else {
+            format!("{lo}–{hi}")
+        },
+        s.flow.steady_iterations
     ))
 }
 
@@ -473,9 +491,10 @@ fn fraction_line(dir: &Path, runs: &[(String, PathBuf)]) -> Option<String> {
     let sps = steps / wall.max(1e-9);
     let full_steps = n * full / dt.max(1e-30);
     Some(format!(
-        "**Fraction run: {frac}** of the paper's {full} s of flow per run ({:.4} s). At the measured \
+        "**Fraction run: {frac}** of the paper's {} s of flow per run ({:.4} s). At the measured \
          {sps:.0} DEM steps/s of the coupled phase (Δt {dt:.2e} s), the whole length would take \
          {:.1} h of flow ({:.2e} steps) for this case.",
+        (full * 1e9).round() / 1e9,
         frac * full,
         full_steps / sps / 3600.0,
         full_steps
