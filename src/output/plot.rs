@@ -279,7 +279,9 @@ impl Figure for SandFigure<'_> {
                         PathElement::new([(x, yy), (x + 20, yy)], grey.stroke_width(1))
                     });
                 }
-                if n == 0 {
+                // At most about ten labels, so that long schedules stay legible.
+                let stride = self.load_steps.len().div_ceil(10).max(1);
+                if n == 0 && i % stride == 0 {
                     chart
                         .draw_series([Text::new(
                             format!(" step {step}"),
