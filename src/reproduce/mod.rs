@@ -436,6 +436,42 @@ fn sensitivity_line(key: &str, runs: &[(String, PathBuf)]) -> Option<String> {
         "Produced mass per value of `{key}`: {masses}; spread (max − min)/mean {:.1} %.",
         100.0 * spread(&all)
     );
+    // The runs end at different flow times (whole iterations): compare them at the shortest.
+    let curves = sweep_curves(runs);
+    if let Some(t) = curves
+        .iter()
+        .filter_map(|c| c.1.last().map(|p| p.0))
+        .reduce(f64::min)
+    {
+        let at = |pts: &[(f64, f64)]| {
+            let mut prev = (0.0, 0.0);
+            for &p in pts {
+                if p.0 >= t {
+                    let f = if p.0 > prev.0 {
+                        (t - prev.0) / (p.0 - prev.0)
+                    } else {
+                        1.0
+                    };
+                    return prev.1 + f * (p.1 - prev.1);
+                }
+                prev = p;
+            }
+            prev.1
+        };
+        let _ = write!(
+            line,
+            " At the common flow time {t:.5} s (the shortest run's end; linear between records): {}.",
+            curves
+                .iter()
+                .map(|(k, pts)| format!(
+                    "{}: {:.3} g",
+                    k.split(" = ").nth(1).unwrap_or(k),
+                    at(pts)
+                ))
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+    }
     match key {
         "flow.k_sanded_darcy" => {
             let above: Vec<_> = pts
