@@ -221,20 +221,7 @@ fn scripted(sim: &mut Simulation, from: u64, to: u64) {
 #[test]
 fn deterministic_across_threads_and_resume() {
     let base = {
-        let mut s = small_packing(1500, 11);
-        s.bond_random_contacts(
-            0.3,
-            (1e-3, 1.0),
-            1e-9,
-            &BondMaterial {
-                tensile_strength: 2e6,
-                shear_strength: 5e6,
-                ..BondMaterial::default()
-            },
-        )
-        .unwrap();
-        // Squeeze the box so bonds break.
-        s.walls[5].velocity = 0.05;
+        let mut s = squeezed_bonded(11);
         s.walls[4].velocity = 0.05;
         s.update_timestep();
         s
@@ -278,25 +265,32 @@ fn deterministic_across_threads_and_resume() {
     assert!(resumed.to_bytes() == one.to_bytes(), "resumed run differs");
 }
 
+/// 1,500 balls in a box with 30 % of contacts bonded and the top wall moving in, so that
+/// bonds break.
+fn squeezed_bonded(seed: u64) -> Simulation {
+    let mut s = small_packing(1500, seed);
+    s.bond_random_contacts(
+        0.3,
+        (1e-3, 1.0),
+        1e-9,
+        &BondMaterial {
+            tensile_strength: 2e6,
+            shear_strength: 5e6,
+            ..BondMaterial::default()
+        },
+    )
+    .unwrap();
+    s.walls[5].velocity = 0.05;
+    s
+}
+
 /// The fused pass of stages 5–7 (the default) and the split one (three passes, each timed)
 /// give the same bytes: same sums in the same order. The script has walls moving in, bond
 /// breaks, deletion, reordering, and body forces and gravity on every ball.
 #[test]
 fn fused_and_split_stages_are_bit_identical() {
     let base = {
-        let mut s = small_packing(1500, 12);
-        s.bond_random_contacts(
-            0.3,
-            (1e-3, 1.0),
-            1e-9,
-            &BondMaterial {
-                tensile_strength: 2e6,
-                shear_strength: 5e6,
-                ..BondMaterial::default()
-            },
-        )
-        .unwrap();
-        s.walls[5].velocity = 0.05;
+        let mut s = squeezed_bonded(12);
         s.walls[0].velocity = -0.05;
         s.params.gravity = DVec3::new(0.0, 0.0, -9.81);
         let mut rng = Pcg64::seed_from_u64(5);

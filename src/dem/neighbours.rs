@@ -168,6 +168,8 @@ pub struct NeighbourScratch {
     nbr_start: Vec<u32>,
     /// Per block of [`BLOCK`] balls: the neighbours of its balls, row after row.
     blocks: Vec<Vec<u32>>,
+    /// First pair of each ball's row in the old list.
+    old_start: Vec<u32>,
     /// Number of rebuilds so far.
     pub rebuilds: u64,
 }
@@ -231,9 +233,10 @@ fn for_neighbours(
 /// Rebuilds the pair list into `out`, carrying shear history from `old` (sorted by key).
 ///
 /// One pass over the cell list per block of balls, into reused per-block buffers (the
-/// old code counted and then filled, visiting every neighbourhood twice); the three cells
-/// of a cell row are contiguous in the cell list and scanned as one range; the merge with
-/// the old list runs in parallel over balls, each block starting from a binary search.
+/// old code counted and then filled, visiting every neighbourhood twice); the cells of a
+/// cell row are contiguous in the cell list and scanned as one range; the merge with
+/// the old list runs in parallel over balls, from row starts found by one binary search per
+/// block of balls.
 pub fn build_pairs(
     parts: &Particles,
     skin: f64,
@@ -336,6 +339,24 @@ pub fn build_pairs(
         s.nbr_start[i + 1] += s.nbr_start[i];
     }
 
+    // Where each ball's row starts in the old list (sorted by key): one binary search per
+    // block of balls, then a forward scan.
+    s.old_start.clear();
+    s.old_start.resize(n, 0);
+    s.old_start
+        .par_chunks_mut(BLOCK)
+        .enumerate()
+        .for_each(|(c, starts)| {
+            let i0 = c * BLOCK;
+            let mut o = old.partition_point(|q| (q.key().0 as usize) < i0);
+            for (d, st) in starts.iter_mut().enumerate() {
+                while o < old.len() && (old[o].key().0 as usize) < i0 + d {
+                    o += 1;
+                }
+                *st = o as u32;
+            }
+        });
+
     // Merge with the old list to keep shear history, in parallel over balls.
     let total = s.nbr_start[n] as usize;
     out.resize(
@@ -348,12 +369,13 @@ pub fn build_pairs(
     );
     let ns = &s.nbr_start;
     let blocks = &s.blocks;
+    let old_start = &s.old_start;
     let mut units = vec![(); total]; // zero-sized: no allocation
     par_rows(ns, 0, n, out, &mut units, &|i, row, _| {
         let k = i / BLOCK;
         let base = ns[k * BLOCK] as usize;
         let nb = &blocks[k][ns[i] as usize - base..ns[i + 1] as usize - base];
-        let mut o = old.partition_point(|q| q.key() < (i as u32, 0));
+        let mut o = old_start[i] as usize;
         for (slot, &j) in row.iter_mut().zip(nb) {
             let key = (i as u32, j);
             while o < old.len() && old[o].key() < key {

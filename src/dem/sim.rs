@@ -276,13 +276,21 @@ impl Simulation {
 
     /// Makes sure the neighbour list and incidences match the current balls.
     pub(crate) fn ensure_lists(&mut self) {
+        self.ensure_lists_for(false);
+    }
+
+    /// As [`Self::ensure_lists`]. With `in_step` the per-pair and per-bond outputs of rebuilt
+    /// lists are left as they are (zeroing them is an 11 MB write for 150,000 pairs, a tenth of
+    /// a rebuild): the contact and bond stages that follow overwrite every one. Outside a step
+    /// they are zeroed, so that measurements never read another pair's force.
+    fn ensure_lists_for(&mut self, in_step: bool) {
         if self.needs_rebuild || self.pairs_incidence_stale() {
-            self.rebuild();
+            self.rebuild_with(in_step);
         }
         if self.scratch.bond_inc_dirty
             || self.scratch.bond_inc.start.len() != self.particles.len() + 1
         {
-            self.rebuild_bond_incidence();
+            self.rebuild_bond_incidence_with(in_step);
         }
     }
 
@@ -293,6 +301,11 @@ impl Simulation {
 
     /// Stage 1: rebuild the Verlet list (keeping shear history) and the wall candidates.
     pub(crate) fn rebuild(&mut self) {
+        self.rebuild_with(false);
+    }
+
+    /// [`Self::rebuild`]; `in_step` as in [`Self::ensure_lists_for`].
+    fn rebuild_with(&mut self, in_step: bool) {
         let skin = self.params.skin;
         build_pairs(
             &self.particles,
@@ -302,13 +315,13 @@ impl Simulation {
             &mut self.scratch.new_pairs,
         );
         std::mem::swap(&mut self.pairs, &mut self.scratch.new_pairs);
-        self.rebuild_pair_incidence();
+        self.rebuild_pair_incidence_with(in_step);
         if self.bonds.iter().any(|b| b.state == GONE) {
             self.bonds.retain(|b| b.state != GONE);
             self.scratch.bond_inc_dirty = true;
         }
         if self.scratch.bond_inc_dirty {
-            self.rebuild_bond_incidence();
+            self.rebuild_bond_incidence_with(in_step);
         }
         let parts = &self.particles;
         self.walls.par_iter_mut().for_each(|w| {
@@ -328,24 +341,36 @@ impl Simulation {
     }
 
     pub(crate) fn rebuild_pair_incidence(&mut self) {
+        self.rebuild_pair_incidence_with(false);
+    }
+
+    fn rebuild_pair_incidence_with(&mut self, in_step: bool) {
         let n = self.particles.len();
         let pairs = &self.pairs;
         self.scratch
             .pair_inc
             .build(n, pairs.iter().map(|p| (p.a, p.b)), &self.particles.id);
-        self.scratch.pair_out.clear();
+        if !in_step {
+            self.scratch.pair_out.clear();
+        }
         self.scratch
             .pair_out
             .resize(pairs.len(), PairOut::default());
     }
 
     pub(crate) fn rebuild_bond_incidence(&mut self) {
+        self.rebuild_bond_incidence_with(false);
+    }
+
+    fn rebuild_bond_incidence_with(&mut self, in_step: bool) {
         let n = self.particles.len();
         let bonds = &self.bonds;
         self.scratch
             .bond_inc
             .build(n, bonds.iter().map(|b| (b.a, b.b)), &self.particles.id);
-        self.scratch.bond_out.clear();
+        if !in_step {
+            self.scratch.bond_out.clear();
+        }
         self.scratch
             .bond_out
             .resize(bonds.len(), PairOut::default());
@@ -373,7 +398,7 @@ impl Simulation {
         };
 
         // 1. neighbours
-        self.ensure_lists();
+        self.ensure_lists_for(true);
         lap(&mut self.times.neighbours);
 
         // 2. contacts
