@@ -106,13 +106,31 @@ fn font(size: u32) -> TextStyle<'static> {
     (FAMILY, size).into_font().into()
 }
 
-/// (min, max) of finite values, widened when degenerate so that an axis can be drawn.
 /// A chart with f64 axes on any backend.
 type Chart<'a, DB> = ChartContext<
     'a,
     DB,
     Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
 >;
+
+/// The mesh of the line and map figures: axis titles, the figures' fonts and a light grid
+/// of colour `grid`.
+fn mesh<'a, DB: DrawingBackend + 'a>(
+    chart: &mut Chart<'a, DB>,
+    x: &str,
+    y: &str,
+    grid: RGBColor,
+) -> DrawResult {
+    chart
+        .configure_mesh()
+        .x_desc(x)
+        .y_desc(y)
+        .axis_desc_style(font(LABEL))
+        .label_style(font(TICK))
+        .light_line_style(grid)
+        .draw()
+        .map_err(err)
+}
 
 /// Draws a labelled 2-px line into `chart` (its legend entry a short segment).
 fn labelled_line<'a, DB: DrawingBackend + 'a>(
@@ -141,6 +159,7 @@ fn legend_box<'a, DB: DrawingBackend + 'a>(chart: &mut Chart<'a, DB>) -> DrawRes
         .map_err(err)
 }
 
+/// (min, max) of finite values, widened when degenerate so that an axis can be drawn.
 fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
     for v in values.filter(|v| v.is_finite()) {
@@ -255,15 +274,7 @@ impl Figure for SandFigure<'_> {
                 .y_label_area_size(90)
                 .build_cartesian_2d(t.0..t.1, y.0..y.1)
                 .map_err(err)?;
-            chart
-                .configure_mesh()
-                .x_desc("time (s)")
-                .y_desc(ylabel)
-                .axis_desc_style(font(LABEL))
-                .label_style(font(TICK))
-                .light_line_style(RGBColor(235, 235, 235))
-                .draw()
-                .map_err(err)?;
+            mesh(&mut chart, "time (s)", ylabel, RGBColor(235, 235, 235))?;
             let grey = RGBColor(120, 120, 120);
             for (i, (ts, step)) in self.load_steps.iter().enumerate() {
                 let s = chart
@@ -342,15 +353,12 @@ impl Figure for SweepSandFigure {
             .y_label_area_size(90)
             .build_cartesian_2d(t.0..t.1, y.0..y.1)
             .map_err(err)?;
-        chart
-            .configure_mesh()
-            .x_desc("flow time (s)")
-            .y_desc("cumulative produced sand (g)")
-            .axis_desc_style(font(LABEL))
-            .label_style(font(TICK))
-            .light_line_style(RGBColor(235, 235, 235))
-            .draw()
-            .map_err(err)?;
+        mesh(
+            &mut chart,
+            "flow time (s)",
+            "cumulative produced sand (g)",
+            RGBColor(235, 235, 235),
+        )?;
         for (i, (label, data)) in self.runs.iter().enumerate() {
             let colour = LINE_COLOURS[i % LINE_COLOURS.len()];
             let points = std::iter::once((0.0, 0.0)).chain(data.iter().copied());
@@ -424,15 +432,12 @@ impl Figure for BreakSectionFigure<'_> {
             .y_label_area_size(lay.ylab)
             .build_cartesian_2d(-e..e, -e..e)
             .map_err(err)?;
-        chart
-            .configure_mesh()
-            .x_desc("x from hole axis (mm)")
-            .y_desc("y from hole axis (mm)")
-            .axis_desc_style(font(LABEL))
-            .label_style(font(TICK))
-            .light_line_style(RGBColor(240, 240, 240))
-            .draw()
-            .map_err(err)?;
+        mesh(
+            &mut chart,
+            "x from hole axis (mm)",
+            "y from hole axis (mm)",
+            RGBColor(240, 240, 240),
+        )?;
         let h = &self.hole;
         let rel = |b: &BreakPoint| ((b.pos.x - h.center[0]) / MM, (b.pos.y - h.center[1]) / MM);
         let in_slab = |b: &&BreakPoint| b.pos.z >= self.z_range.0 && b.pos.z <= self.z_range.1;
@@ -750,15 +755,12 @@ impl Figure for RingFigure<'_> {
             .y_label_area_size(80)
             .build_cartesian_2d(x.0..x.1, y.0..y.1)
             .map_err(err)?;
-        chart
-            .configure_mesh()
-            .x_desc("radius r (mm)")
-            .y_desc("stress (MPa, compression +)")
-            .axis_desc_style(font(LABEL))
-            .label_style(font(TICK))
-            .light_line_style(RGBColor(235, 235, 235))
-            .draw()
-            .map_err(err)?;
+        mesh(
+            &mut chart,
+            "radius r (mm)",
+            "stress (MPa, compression +)",
+            RGBColor(235, 235, 235),
+        )?;
         let ri = self.hole_radius_mm;
         let grey = RGBColor(110, 110, 110);
         chart
