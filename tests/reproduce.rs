@@ -21,14 +21,18 @@ fn tmp(name: &str) -> PathBuf {
     d
 }
 
-fn run_quick(out: &Path, case: &str) {
+fn options(case: &str, stop_after_iterations: Option<u64>) -> ReproduceOptions {
     std::env::set_var("SANDING_QUIET", "1");
-    let o = ReproduceOptions {
+    ReproduceOptions {
         quick: true,
         only: Some(case.into()),
         fraction: None,
-    };
-    reproduce(out, &o).unwrap_or_else(|e| panic!("{case}: {e}"));
+        stop_after_iterations,
+    }
+}
+
+fn run_quick(out: &Path, case: &str) {
+    reproduce(out, &options(case, None)).unwrap_or_else(|e| panic!("{case}: {e}"));
 }
 
 fn summary(dir: &Path) -> serde_json::Value {
@@ -42,6 +46,17 @@ fn summary(dir: &Path) -> serde_json::Value {
 #[test]
 fn quick_more_sand_at_higher_p0() {
     let out = tmp("p0");
+    // Stopped in its first run, as by Ctrl-C, then continued by the same command (the
+    // resumed run is bit-identical to an uninterrupted one: tests/scenario.rs).
+    let e = reproduce(&out, &options("block-pressure-series", Some(1)))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("run the same `sanding reproduce` command again"),
+        "{e}"
+    );
+    let first = out.join("block-pressure-series").join("p0_mpa=0.1");
+    assert!(first.join("checkpoint.bin").exists() && !first.join("summary.json").exists());
     run_quick(&out, "block-pressure-series");
     let case = out.join("block-pressure-series");
     let mass = |p: &str| {

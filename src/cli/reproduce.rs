@@ -6,9 +6,10 @@ use clap::Args;
 /// Run the paper's cases and write a report putting the paper's claims next to ours.
 ///
 /// Each case runs into OUT/CASE/ from its preset; a case already finished there is not run
-/// again, so cases run at different times merge into one OUT/report.md. Full runs use the
-/// paper's specimens and times and take hours; --quick runs reduced, clearly labelled
-/// versions in minutes.
+/// again, so cases run at different times merge into one OUT/report.md. A case stopped by
+/// Ctrl-C (or --stop-after) keeps its checkpoint, and the same command continues it where it
+/// stopped. Full runs use the paper's specimens and times and take hours; --quick runs
+/// reduced, clearly labelled versions in minutes.
 #[derive(Debug, Args)]
 pub struct ReproduceArgs {
     /// Reduced versions (small specimens, few iterations).
@@ -28,6 +29,10 @@ pub struct ReproduceArgs {
     /// for one session. The report labels it and estimates the whole length's run time.
     #[arg(long)]
     fraction: Option<f64>,
+    /// Stop the running case with a checkpoint after N flow iterations of its current run,
+    /// as Ctrl-C would; the same command without it continues the case.
+    #[arg(long, value_name = "N")]
+    stop_after: Option<u64>,
     /// Only re-write report.md (and the sweep figures) from the finished cases.
     #[arg(long)]
     report_only: bool,
@@ -47,6 +52,7 @@ pub fn run(a: ReproduceArgs) -> anyhow::Result<()> {
         quick: a.quick,
         only: a.case,
         fraction: a.fraction,
+        stop_after_iterations: a.stop_after,
     };
     let report = pool.install(|| sanding::reproduce::reproduce(&a.out, &opts))?;
     println!("{}", report.display());

@@ -1,7 +1,9 @@
 //! `sanding reproduce` (issue 10): runs the paper's cases (spec §8.1) from the presets,
 //! full size or `--quick` (clearly labelled reduced versions), and writes `report.md`
 //! putting the paper's claim next to our number for each case. Cases run one at a time may
-//! be merged: a case whose folder already holds a `summary.json` is not run again.
+//! be merged: a case whose folder already holds a `summary.json` is not run again, and an
+//! interrupted case (Ctrl-C, which checkpoints) continues from its checkpoint when the same
+//! command is run again.
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -9,7 +11,7 @@ use std::time::Instant;
 
 use crate::analytical::{KirschInput, OuterStress, RisnesInput};
 use crate::scenario::presets::preset;
-use crate::scenario::run::{run, RunError, RunOptions};
+use crate::scenario::run::{resume, run, RunError, RunOptions};
 use crate::scenario::{Scenario, ShapeKind, Sweep};
 
 /// The cases of the paper, in the report's order: (preset, figure, the paper's claim).
@@ -106,6 +108,9 @@ pub struct ReproduceOptions {
     /// too long for one session (issue 10). The report labels the fraction and says what the
     /// whole length would take at the measured speed. `None` = the paper's full time.
     pub fraction: Option<f64>,
+    /// Stop with a checkpoint after this many flow iterations in total of the current run
+    /// (as Ctrl-C would); running again without it continues ([`case_state`]).
+    pub stop_after_iterations: Option<u64>,
 }
 
 /// Runs the chosen cases into `out/CASE/` and writes `out/report.md`.
@@ -136,13 +141,6 @@ pub fn reproduce(out: &Path, o: &ReproduceOptions) -> Result<PathBuf, RunError> 
             continue;
         }
         let dir = out.join(name);
-        if dir.join("summary.json").exists() || sweep_done(&dir) {
-            continue;
-        }
-        if dir.exists() {
-            std::fs::remove_dir_all(&dir)
-                .map_err(|e| RunError::Refused(format!("{}: {e}", dir.display())))?;
-        }
         let mut s = Scenario::from_toml(preset(name).expect("every case has a preset"))?;
         if o.quick {
             s = quick(s);
@@ -154,16 +152,50 @@ pub fn reproduce(out: &Path, o: &ReproduceOptions) -> Result<PathBuf, RunError> 
             }
             s.run.name = format!("{} (fraction {f})", s.run.name);
         }
+        let state = case_state(&dir, &s);
+        if state == CaseState::Done {
+            continue;
+        }
+        if state == CaseState::Other && dir.exists() {
+            std::fs::remove_dir_all(&dir)
+                .map_err(|e| RunError::Refused(format!("{}: {e}", dir.display())))?;
+        }
         let t = Instant::now();
         let opts = RunOptions {
             specimen_cache: Some(out.join(SPECIMEN_CACHE)),
+            stop_after_iterations: o.stop_after_iterations,
             ..RunOptions::default()
         };
-        run(&s, &dir, &opts)?;
-        let _ = std::fs::write(
-            dir.join("run_time_s.txt"),
-            format!("{:.1}\n", t.elapsed().as_secs_f64()),
-        );
+        let result = if state == CaseState::Interrupted {
+            if std::env::var_os("SANDING_QUIET").is_none() {
+                eprintln!("[reproduce] {name}: continuing from its checkpoint");
+            }
+            resume(&dir, &opts)
+        } else {
+            run(&s, &dir, &opts)
+        };
+        match result {
+            Err(RunError::Interrupted { iteration, .. }) => {
+                return Err(RunError::Refused(format!(
+                    "{name}: interrupted at flow iteration {iteration}; the state is saved in {}: \
+                     run the same `sanding reproduce` command again to continue",
+                    dir.display()
+                )))
+            }
+            r => r?,
+        };
+        // The run's own wall time (kept across an interruption by the checkpoint) when the
+        // case was resumed; otherwise this call's, which includes writing its outputs.
+        let seconds = if state == CaseState::Interrupted {
+            sub_runs(&dir)
+                .iter()
+                .chain(std::iter::once(&dir))
+                .filter_map(|d| summary(d)?.get("wall_time_s")?.as_f64())
+                .sum()
+        } else {
+            t.elapsed().as_secs_f64()
+        };
+        let _ = std::fs::write(dir.join("run_time_s.txt"), format!("{seconds:.1}\n"));
         if let Some(f) = o.fraction.filter(|&f| f < 1.0) {
             let _ = std::fs::write(
                 dir.join("fraction.json"),
@@ -172,6 +204,38 @@ pub fn reproduce(out: &Path, o: &ReproduceOptions) -> Result<PathBuf, RunError> 
         }
     }
     write_report(out, o.quick)
+}
+
+/// What `sanding reproduce` finds in a case's folder.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CaseState {
+    /// Finished: `summary.json` (every run of a sweep).
+    Done,
+    /// A run of this very scenario (same `scenario.toml`) stopped with a checkpoint, or a
+    /// sweep of it with some runs finished or checkpointed: `sanding resume` continues it.
+    Interrupted,
+    /// Absent, or anything else (another scenario, a crash before the first checkpoint):
+    /// removed and run afresh.
+    Other,
+}
+
+/// The state of case folder `dir` for scenario `s`.
+pub fn case_state(dir: &Path, s: &Scenario) -> CaseState {
+    if dir.join("summary.json").exists() || sweep_done(dir) {
+        return CaseState::Done;
+    }
+    let same = std::fs::read_to_string(dir.join("scenario.toml")).is_ok_and(|t| t == s.to_toml());
+    let started = |d: &Path| d.join("checkpoint.bin").exists() || d.join("summary.json").exists();
+    let resumable = if s.sweep.is_some() {
+        sub_runs(dir).iter().any(|d| started(d))
+    } else {
+        dir.join("checkpoint.bin").exists()
+    };
+    if same && resumable {
+        CaseState::Interrupted
+    } else {
+        CaseState::Other
+    }
 }
 
 /// Draws the sweep figures ([`sweep_figures`]) and writes `out/report.md` from the finished
@@ -840,5 +904,41 @@ mod tests {
         let e = reproduce(&out, &o).unwrap_err().to_string();
         assert!(e.contains("\"nope\"") && e.contains("sens-k-sanded"), "{e}");
         assert!(!out.exists());
+    }
+
+    /// A case folder is continued only when it holds a checkpoint (a sweep: a started run)
+    /// of the very scenario that would run; anything else is run afresh.
+    #[test]
+    fn case_state_continues_only_the_same_interrupted_scenario() {
+        let root = std::env::temp_dir().join(format!("sanding-repro-state-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        let single = quick(Scenario::from_toml(preset("twc-flow").unwrap()).unwrap());
+        let sweep = quick(Scenario::from_toml(preset("block-pressure-series").unwrap()).unwrap());
+        let write = |p: PathBuf, t: &str| {
+            std::fs::create_dir_all(p.parent().unwrap()).unwrap();
+            std::fs::write(p, t).unwrap();
+        };
+        let d = root.join("single");
+        assert_eq!(case_state(&d, &single), CaseState::Other);
+        write(d.join("scenario.toml"), &single.to_toml());
+        assert_eq!(
+            case_state(&d, &single),
+            CaseState::Other,
+            "no checkpoint yet"
+        );
+        write(d.join("checkpoint.bin"), "x");
+        assert_eq!(case_state(&d, &single), CaseState::Interrupted);
+        let mut other = single.clone();
+        other.run.seed += 1;
+        assert_eq!(case_state(&d, &other), CaseState::Other, "another scenario");
+        write(d.join("summary.json"), "{}");
+        assert_eq!(case_state(&d, &single), CaseState::Done);
+
+        let d = root.join("sweep");
+        write(d.join("scenario.toml"), &sweep.to_toml());
+        assert_eq!(case_state(&d, &sweep), CaseState::Other, "no run started");
+        write(d.join("p0_mpa=0.1").join("checkpoint.bin"), "x");
+        assert_eq!(case_state(&d, &sweep), CaseState::Interrupted);
+        let _ = std::fs::remove_dir_all(&root);
     }
 }
