@@ -55,6 +55,17 @@ impl StageTimes {
     }
 }
 
+/// What a rebuild of the lists does with the per-pair and per-bond outputs (`pair_out`,
+/// `bond_out`), whose entries then belong to other pairs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Outputs {
+    /// Set to zero, so that measurements outside a step never read another pair's force.
+    Zero,
+    /// Left as they are: inside `step()` the contact and bond stages overwrite every one
+    /// next, and zeroing them is an 11 MB write for 150,000 pairs, a tenth of a rebuild.
+    Overwritten,
+}
+
 /// Ratio of unbalanced to contact force (spec §4.3).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct EquilibriumRatio {
@@ -222,7 +233,7 @@ impl Simulation {
     /// Sets the time step; refuses one above the critical time step (spec §3).
     pub fn set_timestep(&mut self, dt: f64) -> Result<(), DemError> {
         positive("dt", dt)?;
-        self.ensure_lists();
+        self.ensure_lists(Outputs::Zero);
         let critical = self.critical_timestep();
         if dt > critical {
             return Err(DemError::TimestepTooLarge { dt, critical });
@@ -238,7 +249,7 @@ impl Simulation {
 
     /// Recomputes the time step as `safety × critical` (spec §3) and returns it.
     pub fn update_timestep(&mut self) -> f64 {
-        self.ensure_lists();
+        self.ensure_lists(Outputs::Zero);
         self.dt = self.params.timestep_safety * self.critical_timestep();
         self.dt
     }
@@ -256,7 +267,7 @@ impl Simulation {
     /// Rebuilds the neighbour list now, keeping contact history. Results do not change:
     /// tests use it to show that history survives rebuilds.
     pub fn force_rebuild(&mut self) {
-        self.rebuild();
+        self.rebuild(Outputs::Zero);
     }
 
     /// Number of neighbour-list rebuilds so far (not saved).
@@ -275,22 +286,14 @@ impl Simulation {
     }
 
     /// Makes sure the neighbour list and incidences match the current balls.
-    pub(crate) fn ensure_lists(&mut self) {
-        self.ensure_lists_for(false);
-    }
-
-    /// As [`Self::ensure_lists`]. With `in_step` the per-pair and per-bond outputs of rebuilt
-    /// lists are left as they are (zeroing them is an 11 MB write for 150,000 pairs, a tenth of
-    /// a rebuild): the contact and bond stages that follow overwrite every one. Outside a step
-    /// they are zeroed, so that measurements never read another pair's force.
-    fn ensure_lists_for(&mut self, in_step: bool) {
+    pub(crate) fn ensure_lists(&mut self, outputs: Outputs) {
         if self.needs_rebuild || self.pairs_incidence_stale() {
-            self.rebuild_with(in_step);
+            self.rebuild(outputs);
         }
         if self.scratch.bond_inc_dirty
             || self.scratch.bond_inc.start.len() != self.particles.len() + 1
         {
-            self.rebuild_bond_incidence_with(in_step);
+            self.rebuild_bond_incidence(outputs);
         }
     }
 
@@ -300,12 +303,7 @@ impl Simulation {
     }
 
     /// Stage 1: rebuild the Verlet list (keeping shear history) and the wall candidates.
-    pub(crate) fn rebuild(&mut self) {
-        self.rebuild_with(false);
-    }
-
-    /// [`Self::rebuild`]; `in_step` as in [`Self::ensure_lists_for`].
-    fn rebuild_with(&mut self, in_step: bool) {
+    pub(crate) fn rebuild(&mut self, outputs: Outputs) {
         let skin = self.params.skin;
         build_pairs(
             &self.particles,
@@ -315,13 +313,13 @@ impl Simulation {
             &mut self.scratch.new_pairs,
         );
         std::mem::swap(&mut self.pairs, &mut self.scratch.new_pairs);
-        self.rebuild_pair_incidence_with(in_step);
+        self.rebuild_pair_incidence(outputs);
         if self.bonds.iter().any(|b| b.state == GONE) {
             self.bonds.retain(|b| b.state != GONE);
             self.scratch.bond_inc_dirty = true;
         }
         if self.scratch.bond_inc_dirty {
-            self.rebuild_bond_incidence_with(in_step);
+            self.rebuild_bond_incidence(outputs);
         }
         let parts = &self.particles;
         self.walls.par_iter_mut().for_each(|w| {
@@ -340,17 +338,13 @@ impl Simulation {
         self.needs_rebuild = false;
     }
 
-    pub(crate) fn rebuild_pair_incidence(&mut self) {
-        self.rebuild_pair_incidence_with(false);
-    }
-
-    fn rebuild_pair_incidence_with(&mut self, in_step: bool) {
+    pub(crate) fn rebuild_pair_incidence(&mut self, outputs: Outputs) {
         let n = self.particles.len();
         let pairs = &self.pairs;
         self.scratch
             .pair_inc
             .build(n, pairs.iter().map(|p| (p.a, p.b)), &self.particles.id);
-        if !in_step {
+        if outputs == Outputs::Zero {
             self.scratch.pair_out.clear();
         }
         self.scratch
@@ -358,17 +352,13 @@ impl Simulation {
             .resize(pairs.len(), PairOut::default());
     }
 
-    pub(crate) fn rebuild_bond_incidence(&mut self) {
-        self.rebuild_bond_incidence_with(false);
-    }
-
-    fn rebuild_bond_incidence_with(&mut self, in_step: bool) {
+    pub(crate) fn rebuild_bond_incidence(&mut self, outputs: Outputs) {
         let n = self.particles.len();
         let bonds = &self.bonds;
         self.scratch
             .bond_inc
             .build(n, bonds.iter().map(|b| (b.a, b.b)), &self.particles.id);
-        if !in_step {
+        if outputs == Outputs::Zero {
             self.scratch.bond_out.clear();
         }
         self.scratch
@@ -398,7 +388,7 @@ impl Simulation {
         };
 
         // 1. neighbours
-        self.ensure_lists_for(true);
+        self.ensure_lists(Outputs::Overwritten);
         lap(&mut self.times.neighbours);
 
         // 2. contacts
@@ -635,7 +625,7 @@ impl Simulation {
             });
         }
         mat.validate()?;
-        self.ensure_lists();
+        self.ensure_lists(Outputs::Zero);
         let bonded: HashSet<(u32, u32)> = self
             .bonds
             .iter()
@@ -734,7 +724,7 @@ impl Simulation {
         let keep: Vec<bool> = remove.iter().map(|&r| !r).collect();
         self.particles.retain(&keep);
         self.scratch.bond_inc_dirty = true;
-        self.rebuild();
+        self.rebuild(Outputs::Zero);
         Ok(mass)
     }
 
@@ -842,7 +832,7 @@ impl Simulation {
             b.b = new_index[b.b as usize];
         }
         self.scratch.bond_inc_dirty = true;
-        self.rebuild();
+        self.rebuild(Outputs::Zero);
     }
 
     /// Mean and maximum unbalanced force over the mean contact force (spec §4.3), from the

@@ -6,7 +6,7 @@ use std::path::Path;
 
 use crate::fsutil::write_atomic;
 
-use super::sim::Simulation;
+use super::sim::{Outputs, Simulation};
 use super::DemError;
 
 const MAGIC: &[u8; 8] = b"SANDDEM\0";
@@ -50,8 +50,8 @@ impl Simulation {
             .map_err(|e| DemError::Format(format!("corrupt body: {e}")))?;
         sim.params.validate()?;
         // Derived buffers: rebuilt from the saved lists, without touching them.
-        sim.rebuild_pair_incidence();
-        sim.rebuild_bond_incidence();
+        sim.rebuild_pair_incidence(Outputs::Zero);
+        sim.rebuild_bond_incidence(Outputs::Zero);
         Ok(sim)
     }
 

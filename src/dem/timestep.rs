@@ -1,7 +1,7 @@
 //! Critical time step and density scaling (spec §3).
 
 use super::contact::series;
-use super::sim::{contact_point, Simulation};
+use super::sim::{contact_point, Outputs, Simulation};
 use super::DemError;
 
 impl Simulation {
@@ -56,7 +56,7 @@ impl Simulation {
     /// `Δt_crit = min_i min(sqrt(m_i/k_tran,i), sqrt(I_i/k_rot,i))` (spec §3), with the
     /// inertial (possibly density-scaled) masses. Infinite when nothing bounds it.
     pub fn critical_timestep(&mut self) -> f64 {
-        self.ensure_lists();
+        self.ensure_lists(Outputs::Zero);
         let (kt, kr) = self.ball_stiffness();
         let p = &self.particles;
         let mut dt = f64::INFINITY;
@@ -76,7 +76,7 @@ impl Simulation {
     /// quasi-static stages (generation, compaction, drilling), never where fluid flows.
     pub fn scale_density(&mut self, dt_target: f64) -> Result<(), DemError> {
         super::params::positive("density scaling dt", dt_target)?;
-        self.ensure_lists();
+        self.ensure_lists(Outputs::Zero);
         let (kt, kr) = self.ball_stiffness();
         let f = self.params.timestep_safety;
         let s = dt_target * dt_target / (f * f);
