@@ -259,6 +259,50 @@ print("vtk ok")
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("refusing"));
     assert_eq!(read(&dir, "series.csv"), before);
+    // Re-analysing the breaks with this build's definitions changes nothing (the breakout
+    // metrics re-made from breaks.csv equal those the run computed from its own state), and
+    // restores metrics that an older build wrote differently.
+    let scn = Scenario::from_toml(&read(&dir, "scenario.toml")).unwrap();
+    let (summary, breakout) = (read(&dir, "summary.json"), read(&dir, "breakout.csv"));
+    let v: serde_json::Value = serde_json::from_str(&summary).unwrap();
+    assert!(
+        v["n_breaks"].as_u64().unwrap() > 10,
+        "the tiny run breaks bonds"
+    );
+    assert!(!sanding::scenario::run::reanalyse(&scn, &dir).unwrap());
+    assert_eq!(read(&dir, "summary.json"), summary);
+    assert_eq!(read(&dir, "breakout.csv"), breakout);
+    let stale = summary.replace(
+        "\"failed_zone_depth_max_mm\": ",
+        "\"failed_zone_depth_max_mm\": 1",
+    );
+    let stale_rows = breakout.replace(",0.", ",9.");
+    assert_ne!(stale_rows, breakout);
+    std::fs::write(dir.join("summary.json"), &stale).unwrap();
+    std::fs::write(dir.join("breakout.csv"), &stale_rows).unwrap();
+    assert!(sanding::scenario::run::reanalyse(&scn, &dir).unwrap());
+    assert_eq!(read(&dir, "summary.json"), summary);
+    let fixed = read(&dir, "breakout.csv");
+    // time, load step and plastic width are kept as found; the columns between are re-made.
+    let rows = |t: &str| -> Vec<Vec<String>> {
+        t.lines()
+            .skip(1)
+            .map(|l| l.split(',').map(String::from).collect())
+            .collect()
+    };
+    let (fixed, stale_rows, original) = (rows(&fixed), rows(&stale_rows), rows(&breakout));
+    assert_eq!(fixed.len(), original.len());
+    for ((f, s), o) in fixed.iter().zip(&stale_rows).zip(&original) {
+        assert_eq!((&f[0], &f[1], &f[8]), (&s[0], &s[1], &s[8]));
+        for (a, b) in f[2..8].iter().zip(&o[2..8]) {
+            let (a, b): (f64, f64) = (a.parse().unwrap_or(-1.0), b.parse().unwrap_or(-1.0));
+            assert!(
+                (a - b).abs() <= 1e-9 * a.abs().max(b.abs()),
+                "{f:?} against {o:?}"
+            );
+        }
+    }
+    std::fs::write(dir.join("breakout.csv"), &breakout).unwrap();
     // `sanding plot` redraws the figures from the files.
     std::fs::remove_file(dir.join("figures/sand.png")).unwrap();
     let out = bin().arg("plot").arg(&dir).output().unwrap();

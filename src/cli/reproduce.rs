@@ -33,7 +33,9 @@ pub struct ReproduceArgs {
     /// as Ctrl-C would; the same command without it continues the case.
     #[arg(long, value_name = "N")]
     stop_after: Option<u64>,
-    /// Only re-write report.md (and the sweep figures) from the finished cases.
+    /// Only re-write report.md (and the sweep figures) from the finished cases, after
+    /// re-computing their break-derived metrics (failed-zone depth, breakout axis, width,
+    /// depth ratio, crack counts) from breaks.csv with this build's definitions.
     #[arg(long)]
     report_only: bool,
 }

@@ -41,6 +41,16 @@ pub struct HoleFrame {
     /// Depth floor d0 (mm) of [`depth_ratio`]: depths below about a grain radius cannot be
     /// resolved, so the ratio is taken as (d̄_h + d0)/(d̄_H + d0). Default 0.25 mm.
     pub depth_floor_mm: f64,
+    /// Largest radial gap (mm) between consecutive cracks of a sector that still counts as
+    /// one failed zone attached to the hole ([`failed_zone_depth_mm`]). `sanding run` uses
+    /// two mean ball diameters, 2 (r_min + r_max); infinite (the default here) attaches
+    /// every crack, which was the rule of the runs before session 5.
+    #[serde(default = "infinite")]
+    pub depth_gap_mm: f64,
+}
+
+fn infinite() -> f64 {
+    f64::INFINITY
 }
 
 impl HoleFrame {
@@ -51,7 +61,13 @@ impl HoleFrame {
             hole_radius,
             sigma_h_max_azimuth_deg,
             depth_floor_mm: 0.25,
+            depth_gap_mm: f64::INFINITY,
         }
+    }
+    /// The same frame with [`HoleFrame::depth_gap_mm`] set.
+    pub fn with_depth_gap_mm(mut self, gap_mm: f64) -> Self {
+        self.depth_gap_mm = gap_mm;
+        self
     }
     /// (radius m, azimuth degrees in [0, 360)) of a point about the axis.
     pub fn polar(&self, p: DVec3) -> (f64, f64) {
@@ -137,18 +153,39 @@ pub fn angular_distribution(breaks: &[BreakPoint], hole: &HoleFrame) -> AngularD
     d
 }
 
-/// `failed_zone_depth_mm` per sector: the 90th-percentile radius of the sector's broken
-/// bonds minus the hole radius, in mm, clamped at 0; 0 for an empty sector. The 90th
-/// percentile rather than the maximum keeps one stray far crack from setting the depth.
+/// `failed_zone_depth_mm` per sector: how far the failed zone attached to the hole reaches,
+/// in mm beyond the hole radius, clamped at 0; 0 for a sector without cracks.
+///
+/// In each sector the cracks are taken outwards from the hole wall while the radial gap to
+/// the farthest one so far is at most [`HoleFrame::depth_gap_mm`] (the first measured from
+/// the wall); the depth is the 90th-percentile radius of those attached cracks. The gap rule
+/// leaves out cracks that are not connected to the hole, such as those at the corners of a
+/// block against its rigid walls (session 4's block-aniso run had a 71.5 mm "depth" from
+/// them), and the percentile keeps a last stray crack within the gap from setting the depth.
+/// The paper reads the depth off its crack maps (Fig. 14), which ignores both by eye.
 pub fn failed_zone_depth_mm(breaks: &[BreakPoint], hole: &HoleFrame) -> Vec<f64> {
     let mut radii: Vec<Vec<f64>> = vec![Vec::new(); N_SECTORS];
     for b in breaks.iter().filter(|b| is_crack(b)) {
         let (r, az) = hole.polar(b.pos);
         radii[sector_of(az)].push(r);
     }
+    let gap = hole.depth_gap_mm * MM;
     radii
         .iter_mut()
-        .map(|r| percentile(r, 0.9).map_or(0.0, |p| ((p - hole.hole_radius) / MM).max(0.0)))
+        .map(|r| {
+            r.sort_by(f64::total_cmp);
+            let mut edge = hole.hole_radius;
+            let attached = r
+                .iter()
+                .take_while(|&&x| {
+                    let near = x - edge <= gap;
+                    edge = edge.max(x);
+                    near
+                })
+                .count();
+            percentile(&mut r[..attached], 0.9)
+                .map_or(0.0, |p| ((p - hole.hole_radius) / MM).max(0.0))
+        })
         .collect()
 }
 

@@ -241,11 +241,40 @@ pub fn case_state(dir: &Path, s: &Scenario) -> CaseState {
 /// Draws the sweep figures ([`sweep_figures`]) and writes `out/report.md` from the finished
 /// cases (`sanding reproduce` and `--report-only`).
 pub fn write_report(out: &Path, quick_mode: bool) -> Result<PathBuf, RunError> {
+    reanalyse_all(out)?;
     sweep_figures(out)?;
     let report = out.join("report.md");
     crate::fsutil::write_atomic(&report, report_text(out, quick_mode).as_bytes())
         .map_err(|e| RunError::Refused(format!("{}: {e}", report.display())))?;
     Ok(report)
+}
+
+/// Brings the break-derived metrics of every finished run under `out` (a case folder, or a
+/// run of a sweep) up to this build's definitions ([`crate::scenario::run::reanalyse`]), so
+/// that cases run by different builds are compared on one footing. Returns how many runs
+/// changed.
+pub fn reanalyse_all(out: &Path) -> Result<usize, RunError> {
+    let mut changed = 0;
+    for case in sub_runs(out) {
+        let runs = if case.join("summary.json").exists() {
+            vec![case]
+        } else {
+            sub_runs(&case)
+        };
+        for d in runs {
+            let toml = d.join("scenario.toml");
+            if !d.join("summary.json").exists() || !d.join("breaks.csv").exists() {
+                continue;
+            }
+            let Ok(text) = std::fs::read_to_string(&toml) else {
+                continue;
+            };
+            let scn = Scenario::from_toml(&text)
+                .map_err(|e| RunError::Refused(format!("{}: {e}", toml.display())))?;
+            changed += crate::scenario::run::reanalyse(&scn, &d)? as usize;
+        }
+    }
+    Ok(changed)
 }
 
 /// The run folders of a sweep case (its sub-folders, sorted).

@@ -768,6 +768,13 @@ pub fn sigma_h_max_azimuth_deg(scn: &Scenario) -> f64 {
     }
 }
 
+/// The gap that ends a sector's failed zone ([`HoleFrame::depth_gap_mm`]): two mean ball
+/// diameters, 2 (r_min + r_max). A connected failed zone has cracks at about every ball
+/// contact, a ball diameter apart at most; two diameters allow one unbroken ball between.
+pub fn depth_gap_mm(scn: &Scenario) -> f64 {
+    2.0 * (scn.specimen.r_min_mm + scn.specimen.r_max_mm)
+}
+
 /// The hole as the metrics see it.
 fn hole_frame(spec: &Specimen, scn: &Scenario) -> HoleFrame {
     HoleFrame::new(
@@ -775,6 +782,7 @@ fn hole_frame(spec: &Specimen, scn: &Scenario) -> HoleFrame {
         spec.hole_radius.unwrap_or(0.0),
         sigma_h_max_azimuth_deg(scn),
     )
+    .with_depth_gap_mm(depth_gap_mm(scn))
 }
 
 fn breakout_metrics(
@@ -828,17 +836,27 @@ fn breakout_line(c: &Coupled, scn: &Scenario, ring: Option<&RingProfile>, extra:
     let row = BreakoutRow::new(c.spec.sim.time, c.state.load_step as u32, &m);
     let o = |v: Option<f64>| v.map(fmt).unwrap_or_default();
     extra.breakout_lines.push(format!(
-        "{},{},{},{},{},{},{},{},{}",
+        "{},{},{},{}",
         fmt(row.time_s),
         row.load_step,
-        row.n_breaks,
+        breakout_break_fields(&m),
+        o(m.plastic_width_mm),
+    ));
+}
+
+/// The columns of a `breakout.csv` row that come from the breaks alone, from `n_breaks` to
+/// `depth_ratio_h_H` ([`reanalyse`] re-writes these).
+fn breakout_break_fields(m: &crate::output::breakout::BreakoutMetrics) -> String {
+    let o = |v: Option<f64>| v.map(fmt).unwrap_or_default();
+    format!(
+        "{},{},{},{},{},{}",
+        m.n_breaks,
         fmt(m.failed_zone_depth_max_mm),
         fmt(m.failed_zone_depth_mean_mm),
         o(m.breakout_azimuth_deg),
         o(m.breakout_width_deg),
         fmt(m.depth_ratio_h_big_h),
-        o(m.plastic_width_mm),
-    ));
+    )
 }
 
 fn balls_frame(spec: &Specimen) -> BallsFrame {
@@ -974,10 +992,31 @@ fn finish(
     Ok(())
 }
 
-/// Draws every figure of a run folder from its written files (`sanding plot DIR`).
-pub fn figures(scn: &Scenario, dir: &Path) -> Result<Vec<PathBuf>, RunError> {
-    use crate::output::table::{read_csv, ring_profiles};
-    let series: Vec<SeriesRow> = read_csv(&dir.join("series.csv"))?;
+/// The hole axis (x, y) (m) of a scenario's specimen: the centre of a box, the origin of a
+/// cylinder (as [`crate::specimen`] places them).
+fn hole_axis(scn: &Scenario) -> DVec2 {
+    match scn.specimen.shape {
+        ShapeKind::Box => {
+            DVec2::new(0.5 * scn.specimen.size_x_mm, 0.5 * scn.specimen.size_y_mm) * 1e-3
+        }
+        ShapeKind::Cylinder => DVec2::ZERO,
+    }
+}
+
+/// The hole frame of a run folder's scenario, for metrics and figures re-made from files.
+fn file_hole_frame(scn: &Scenario) -> HoleFrame {
+    HoleFrame::new(
+        hole_axis(scn).to_array(),
+        scn.loading.hole_radius_mm * 1e-3,
+        sigma_h_max_azimuth_deg(scn),
+    )
+    .with_depth_gap_mm(depth_gap_mm(scn))
+}
+
+/// The tension and shear breaks of a run folder's `breaks.csv` since drilling began
+/// (`drill_time_s` of its `summary.json`; those from loading the specimen are left out).
+fn read_breaks(dir: &Path) -> Result<Vec<BreakPoint>, RunError> {
+    use crate::output::table::read_csv;
     #[derive(Deserialize)]
     struct Br {
         time_s: f64,
@@ -987,20 +1026,12 @@ pub fn figures(scn: &Scenario, dir: &Path) -> Result<Vec<PathBuf>, RunError> {
         mode: String,
     }
     let br: Vec<Br> = read_csv(&dir.join("breaks.csv"))?;
-    let hole = scn.loading.hole_radius_mm * 1e-3;
-    let axis = match scn.specimen.shape {
-        ShapeKind::Box => {
-            DVec2::new(0.5 * scn.specimen.size_x_mm, 0.5 * scn.specimen.size_y_mm) * 1e-3
-        }
-        ShapeKind::Cylinder => DVec2::ZERO,
-    };
-    // Only the breaks since drilling began: those from loading the specimen are left out.
     let t_drill = std::fs::read_to_string(dir.join("summary.json"))
         .ok()
         .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
         .and_then(|v| v["drill_time_s"].as_f64())
         .unwrap_or(0.0);
-    let breaks: Vec<BreakPoint> = br
+    Ok(br
         .iter()
         .filter(|b| b.mode != "removal" && b.time_s >= t_drill)
         .map(|b| BreakPoint {
@@ -1012,7 +1043,129 @@ pub fn figures(scn: &Scenario, dir: &Path) -> Result<Vec<PathBuf>, RunError> {
                 BreakMode::Shear
             },
         })
-        .collect();
+        .collect())
+}
+
+/// Metrics of `summary.json` that [`reanalyse`] keeps: they need the balls, the rings or the
+/// series, which a run folder holds only in part (no final ball positions without VTK).
+const KEPT_METRICS: [&str; 4] = [
+    "wellbore_ellipse",
+    "plastic_width_mm",
+    "onset_time_s",
+    "onset_load_step",
+];
+
+/// Equal to 1e-9 relative: `breaks.csv` keeps positions in mm as decimal text, so a metric
+/// re-made from it can differ from the run's own in the last digits.
+fn close(a: f64, b: f64) -> bool {
+    a == b || (a - b).abs() <= 1e-9 * a.abs().max(b.abs())
+}
+
+/// The same JSON value up to [`close`] numbers.
+fn same_figure(a: &serde_json::Value, b: &serde_json::Value) -> bool {
+    use serde_json::Value as J;
+    match (a, b) {
+        (J::Number(x), J::Number(y)) => match (x.as_f64(), y.as_f64()) {
+            (Some(x), Some(y)) => close(x, y),
+            _ => x == y,
+        },
+        (J::Array(x), J::Array(y)) => {
+            x.len() == y.len() && x.iter().zip(y).all(|(a, b)| same_figure(a, b))
+        }
+        (J::Object(x), J::Object(y)) => {
+            x.len() == y.len()
+                && x.iter()
+                    .all(|(k, a)| y.get(k).is_some_and(|b| same_figure(a, b)))
+        }
+        _ => a == b,
+    }
+}
+
+/// Re-computes the metrics that come from the broken bonds alone (failed-zone depth,
+/// breakout direction and width, depth ratio, angular and V-shape counts) for a finished run
+/// folder, from its `breaks.csv`, with the definitions of this build, and re-writes them in
+/// `summary.json` and in every row of `breakout.csv` (each row from the breaks up to its
+/// time). The other figures are kept, and so is every value that equals the re-made one to
+/// [`close`]: for a folder written by this build nothing changes, while the runs of older
+/// builds are brought up to date when a definition changes (`sanding reproduce`, which
+/// calls this before it writes its report). Returns whether a file changed.
+pub fn reanalyse(scn: &Scenario, dir: &Path) -> Result<bool, RunError> {
+    let sp = dir.join("summary.json");
+    let text = std::fs::read_to_string(&sp).map_err(io(&sp))?;
+    let mut v: serde_json::Value = serde_json::from_str(&text)
+        .map_err(|e| RunError::Refused(format!("{}: {e}", sp.display())))?;
+    let breaks = read_breaks(dir)?;
+    let metrics = |upto: f64| {
+        let b: Vec<BreakPoint> = breaks.iter().filter(|b| b.time <= upto).cloned().collect();
+        compute(&MetricsInput {
+            hole: file_hole_frame(scn),
+            breaks: &b,
+            balls: &[],
+            ring: None,
+            series: &[],
+            onset: OnsetCriterion::default(),
+        })
+    };
+    let mv = serde_json::to_value(metrics(f64::INFINITY)).expect("metrics serialise");
+    let mut changed = false;
+    if let (Some(o), Some(mo)) = (v.as_object_mut(), mv.as_object()) {
+        for (k, x) in mo
+            .iter()
+            .filter(|(k, _)| !KEPT_METRICS.contains(&k.as_str()))
+        {
+            if !o.get(k).is_some_and(|old| same_figure(old, x)) {
+                o.insert(k.clone(), x.clone());
+                changed = true;
+            }
+        }
+    }
+    if changed {
+        let text = serde_json::to_string_pretty(&v).expect("json");
+        write_atomic(&sp, text.as_bytes()).map_err(io(&sp))?;
+    }
+    // breakout.csv: keep time, load step and plastic width; re-make the columns between.
+    let bp = dir.join("breakout.csv");
+    if let Ok(old) = std::fs::read_to_string(&bp) {
+        let mut out = String::with_capacity(old.len());
+        let mut csv_changed = false;
+        for (i, line) in old.lines().enumerate() {
+            let f: Vec<&str> = line.split(',').collect();
+            if i == 0 || f.len() != 9 {
+                out.push_str(line);
+            } else {
+                let t: f64 = f[0].parse().map_err(|_| {
+                    RunError::Refused(format!("{}: line {}: bad time_s", bp.display(), i + 1))
+                })?;
+                let fields = breakout_break_fields(&metrics(t));
+                let same = fields.split(',').zip(&f[2..8]).all(|(a, b)| {
+                    a == *b
+                        || matches!((a.parse::<f64>(), b.parse::<f64>()),
+                        (Ok(x), Ok(y)) if close(x, y))
+                });
+                if same {
+                    out.push_str(line);
+                } else {
+                    out.push_str(&format!("{},{},{},{}", f[0], f[1], fields, f[8]));
+                    csv_changed = true;
+                }
+            }
+            out.push('\n');
+        }
+        if csv_changed {
+            write_atomic(&bp, out.as_bytes()).map_err(io(&bp))?;
+            changed = true;
+        }
+    }
+    Ok(changed)
+}
+
+/// Draws every figure of a run folder from its written files (`sanding plot DIR`).
+pub fn figures(scn: &Scenario, dir: &Path) -> Result<Vec<PathBuf>, RunError> {
+    use crate::output::table::{read_csv, ring_profiles};
+    let series: Vec<SeriesRow> = read_csv(&dir.join("series.csv"))?;
+    let breaks = read_breaks(dir)?;
+    let hole = scn.loading.hole_radius_mm * 1e-3;
+    let axis = hole_axis(scn);
     let ring_rows: Vec<crate::output::table::RingRow> =
         read_csv(&dir.join("rings.csv")).unwrap_or_default();
     let rings = ring_profiles(&ring_rows);
@@ -1085,7 +1238,7 @@ pub fn figures(scn: &Scenario, dir: &Path) -> Result<Vec<PathBuf>, RunError> {
     let f = RunFigures {
         series: &series,
         breaks: &breaks,
-        hole: HoleFrame::new(axis.to_array(), hole, sigma_h_max_azimuth_deg(scn)),
+        hole: file_hole_frame(scn),
         z_range: (0.0, height),
         crack_half_extent_mm: half,
         grid: grid_frame.as_ref().map(|g| (g, 0)),

@@ -305,3 +305,40 @@ fn v_shape_counts_split_every_crack_between_the_two_axes() {
     // Nothing broken: ratio 1.
     assert_eq!(v_shape_ratio(0, 0), 1.0);
 }
+
+/// The failed zone stops at the first radial gap wider than `depth_gap_mm`: cracks beyond
+/// it (say at a block's corners) do not set the depth, a sector whose nearest crack is that
+/// far from the wall has none, and a chain of cracks closer than the gap is followed out.
+#[test]
+fn failed_zone_stops_at_the_first_wide_gap() {
+    let mut breaks = Vec::new();
+    // Sector 0 (5°): 20 cracks from Ri to Ri + 1.9 mm, then 20 far ones at Ri + 40 mm.
+    for k in 0..20 {
+        breaks.push(brk(RI + k as f64 * 0.1 * MM, 5.0, BreakMode::Tension));
+        breaks.push(brk(RI + 40.0 * MM, 5.0, BreakMode::Tension));
+    }
+    // Sector 9 (95°): cracks only 5 mm and more from the wall.
+    for k in 0..10 {
+        breaks.push(brk(
+            RI + (5.0 + k as f64 * 0.1) * MM,
+            95.0,
+            BreakMode::Shear,
+        ));
+    }
+    // Sector 18 (185°): a chain from the wall, one crack every 2.5 mm up to 20 mm.
+    for k in 0..=8 {
+        breaks.push(brk(RI + k as f64 * 2.5 * MM, 185.0, BreakMode::Tension));
+    }
+    let gap = hole(0.0).with_depth_gap_mm(3.0);
+    let d = failed_zone_depth_mm(&breaks, &gap);
+    // 90th percentile of the 20 attached radii 0, 0.1, …, 1.9 mm: 1.71 mm.
+    assert!((d[0] - 1.71).abs() < 1e-9, "{}", d[0]);
+    assert_eq!(d[9], 0.0);
+    // 90th percentile of 0, 2.5, …, 20 mm (9 radii): 18 mm.
+    assert!((d[18] - 18.0).abs() < 1e-9, "{}", d[18]);
+    // Without a gap limit every crack counts: the far ones set sector 0's depth.
+    let all = failed_zone_depth_mm(&breaks, &hole(0.0));
+    assert!((all[0] - 40.0).abs() < 1e-9, "{}", all[0]);
+    assert!(all[9] > 5.0);
+    assert_eq!(all[18], d[18]);
+}
