@@ -110,6 +110,73 @@ pub fn read_packing(path: &Path) -> Result<Vec<(DVec3, f64)>, DemError> {
     Ok(out)
 }
 
+/// A packing scaled for the cost-against-size curve (issue 7): along each axis a whole
+/// factor `n` ≥ 1 puts `n` copies of the packing side by side, a factor in (0, 1) keeps the
+/// balls wholly inside the first fraction of the box. `bounds` is the packing's wall box;
+/// copies are spaced by the extent of the balls themselves (which may reach past the walls
+/// they were pressed against), so that balls meet at the seams as they meet the walls, and the
+/// new wall box spans the copies. Returns the balls and the new wall box. Every copy has the
+/// local structure of the original, so the cost per ball should not depend on the factor,
+/// unlike generated packings, which settle differently at different sizes.
+pub fn tile_packing(
+    balls: &[(DVec3, f64)],
+    bounds: (DVec3, DVec3),
+    factors: [f64; 3],
+) -> Result<(Vec<(DVec3, f64)>, (DVec3, DVec3)), String> {
+    let (lo, hi) = bounds;
+    let (blo, bhi) = bounding_box(balls);
+    let period = (bhi - blo).max(hi - lo);
+    let mut copies = [1usize; 3];
+    let (mut new_lo, mut new_hi) = (lo, hi);
+    for k in 0..3 {
+        let f = factors[k];
+        if f >= 1.0 && f <= 100.0 && f.fract() == 0.0 {
+            copies[k] = f as usize;
+            new_hi[k] = hi[k] + (f - 1.0) * period[k];
+        } else if f > 0.0 && f < 1.0 {
+            new_hi[k] = lo[k] + f * (hi[k] - lo[k]);
+        } else {
+            return Err(format!(
+                "tile factor {} (axis {}) must be a whole number of copies from 1 to 100 or a \
+                 fraction in (0, 1) to crop",
+                f,
+                ["x", "y", "z"][k]
+            ));
+        }
+        new_lo[k] = lo[k];
+    }
+    let cropped = |x: DVec3, r: f64| (0..3).any(|k| factors[k] < 1.0 && x[k] + r > new_hi[k]);
+    let mut out = Vec::with_capacity(balls.len() * copies.iter().product::<usize>());
+    for i in 0..copies[0] {
+        for j in 0..copies[1] {
+            for l in 0..copies[2] {
+                let shift = DVec3::new(i as f64, j as f64, l as f64) * period;
+                out.extend(
+                    balls
+                        .iter()
+                        .filter(|&&(x, r)| !cropped(x, r))
+                        .map(|&(x, r)| (x + shift, r)),
+                );
+            }
+        }
+    }
+    if out.is_empty() {
+        return Err("tile factors crop away every ball".to_string());
+    }
+    Ok((out, (new_lo, new_hi)))
+}
+
+/// The box the balls of a packing fill (sphere extents).
+pub fn bounding_box(balls: &[(DVec3, f64)]) -> (DVec3, DVec3) {
+    let mut lo = DVec3::splat(f64::INFINITY);
+    let mut hi = DVec3::splat(f64::NEG_INFINITY);
+    for &(x, r) in balls {
+        lo = lo.min(x - r);
+        hi = hi.max(x + r);
+    }
+    (lo, hi)
+}
+
 /// Builds the benchmark specimen: the given packing (with walls at `bounds`, or at its
 /// bounding box), or a generated one of `particles` balls.
 pub fn prepare(
@@ -127,15 +194,7 @@ pub fn prepare(
             for &(x, r) in balls {
                 sim.add_ball(x, r, &mat)?;
             }
-            let (lo, hi) = bounds.unwrap_or_else(|| {
-                let mut lo = DVec3::splat(f64::INFINITY);
-                let mut hi = DVec3::splat(f64::NEG_INFINITY);
-                for &(x, r) in balls {
-                    lo = lo.min(x - r);
-                    hi = hi.max(x + r);
-                }
-                (lo, hi)
-            });
+            let (lo, hi) = bounds.unwrap_or_else(|| bounding_box(balls));
             let kw = match model {
                 BenchModel::Liggghts => 1e6,
                 BenchModel::Table2 => mat.stiffness.ball(0.85e-3).0,
@@ -332,4 +391,45 @@ pub fn run_liggghts(
     })();
     let _ = std::fs::remove_dir_all(&work);
     result.map(Some)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Copies keep every ball and shift by the balls' own extent; a fraction keeps only the
+    /// balls wholly inside the cropped box; other factors are refused with the axis named.
+    #[test]
+    fn tile_packing_copies_and_crops() {
+        // Two balls pressed 0.1 past the walls of the unit box.
+        let balls = [
+            (DVec3::new(0.4, 0.5, 0.5), 0.5),
+            (DVec3::new(0.8, 0.5, 0.5), 0.3),
+        ];
+        let b = (DVec3::ZERO, DVec3::ONE);
+        let (t, (lo, hi)) = tile_packing(&balls, b, [3.0, 1.0, 2.0]).unwrap();
+        assert_eq!(t.len(), 12);
+        // extent along x: −0.1 … 1.1, period 1.2; along z: 0 … 1, period 1.
+        assert_eq!(lo, DVec3::ZERO);
+        assert!((hi - DVec3::new(1.0 + 2.0 * 1.2, 1.0, 2.0)).length() < 1e-12);
+        assert!(t
+            .iter()
+            .any(|&(x, _)| (x - DVec3::new(0.8 + 2.4, 0.5, 1.5)).length() < 1e-12));
+        let (c, (_, hi)) = tile_packing(&balls, b, [0.9, 1.0, 1.0]).unwrap();
+        assert_eq!(c, vec![balls[0]]);
+        assert!((hi.x - 0.9).abs() < 1e-12);
+        for bad in [
+            [2.5, 1.0, 1.0],
+            [1.0, 0.0, 1.0],
+            [1.0, 1.0, f64::NAN],
+            [101.0, 1.0, 1.0],
+        ] {
+            let e = tile_packing(&balls, b, bad).unwrap_err();
+            assert!(e.contains("whole number of copies"), "{e}");
+        }
+        let e = tile_packing(&balls, b, [0.1, 1.0, 1.0])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("every ball"), "{e}");
+    }
 }

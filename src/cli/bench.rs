@@ -47,6 +47,12 @@ pub struct BenchArgs {
     /// Untimed warm-up steps per case.
     #[arg(long, default_value_t = 200)]
     warmup: u64,
+    /// Scale the --packing for a cost-against-size curve: FX,FY,FZ per axis, a whole number
+    /// of side-by-side copies (1 to 100) or a fraction in (0, 1) that keeps a corner of the box
+    /// (e.g. 5,4,1 makes 1,000,000 balls of the shared packing, 0.45,0.45,1 about 10,000).
+    /// Walls move to the new box. Not with --liggghts, which times the shared input.
+    #[arg(long, value_name = "FX,FY,FZ")]
+    tile: Option<String>,
     /// Number of balls of a generated packing.
     #[arg(long, default_value_t = 50_000)]
     particles: usize,
@@ -110,8 +116,31 @@ pub fn run(a: BenchArgs) -> anyhow::Result<()> {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()?;
-    let bounds = a.r#box.as_deref().map(parse_box).transpose()?;
-    let packing = a.packing.as_deref().map(read_packing).transpose()?;
+    let mut bounds = a.r#box.as_deref().map(parse_box).transpose()?;
+    let mut packing = a.packing.as_deref().map(read_packing).transpose()?;
+    if let Some(t) = a.tile.as_deref() {
+        let v: Vec<f64> = t
+            .split(',')
+            .map(|x| x.trim().parse::<f64>())
+            .collect::<Result<_, _>>()
+            .with_context(|| format!("--tile must be three comma-separated numbers, got {t:?}"))?;
+        if v.len() != 3 {
+            bail!("--tile must be three numbers FX,FY,FZ, got {}", v.len());
+        }
+        if a.liggghts {
+            bail!(
+                "--tile cannot be combined with --liggghts, which times the shared input as it is"
+            );
+        }
+        let Some(balls) = packing.as_deref() else {
+            bail!("--tile needs a --packing file to scale");
+        };
+        let b = bounds.unwrap_or_else(|| sanding::bench::bounding_box(balls));
+        let (tiled, nb) = sanding::bench::tile_packing(balls, b, [v[0], v[1], v[2]])
+            .map_err(|e| anyhow::anyhow!("--tile: {e}"))?;
+        packing = Some(tiled);
+        bounds = Some(nb);
+    }
     let model = match (a.model, packing.is_some()) {
         (Model::Table2, _) | (Model::Auto, false) => BenchModel::Table2,
         (Model::Liggghts, _) | (Model::Auto, true) => BenchModel::Liggghts,
