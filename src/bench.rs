@@ -110,6 +110,9 @@ pub fn read_packing(path: &Path) -> Result<Vec<(DVec3, f64)>, DemError> {
     Ok(out)
 }
 
+/// Balls `(centre, radius)` and the wall box `(lo, hi)` of [`tile_packing`].
+pub type TiledPacking = (Vec<(DVec3, f64)>, (DVec3, DVec3));
+
 /// A packing scaled for the cost-against-size curve (issue 7): along each axis a whole
 /// factor `n` ≥ 1 puts `n` copies of the packing side by side, a factor in (0, 1) keeps the
 /// balls wholly inside the first fraction of the box. `bounds` is the packing's wall box;
@@ -122,7 +125,7 @@ pub fn tile_packing(
     balls: &[(DVec3, f64)],
     bounds: (DVec3, DVec3),
     factors: [f64; 3],
-) -> Result<(Vec<(DVec3, f64)>, (DVec3, DVec3)), String> {
+) -> Result<TiledPacking, String> {
     let (lo, hi) = bounds;
     let (blo, bhi) = bounding_box(balls);
     let period = (bhi - blo).max(hi - lo);
@@ -130,7 +133,7 @@ pub fn tile_packing(
     let (mut new_lo, mut new_hi) = (lo, hi);
     for k in 0..3 {
         let f = factors[k];
-        if f >= 1.0 && f <= 100.0 && f.fract() == 0.0 {
+        if (1.0..=100.0).contains(&f) && f.fract() == 0.0 {
             copies[k] = f as usize;
             new_hi[k] = hi[k] + (f - 1.0) * period[k];
         } else if f > 0.0 && f < 1.0 {

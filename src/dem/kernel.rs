@@ -16,6 +16,7 @@
 
 use glam::DVec3;
 
+use super::bond::{Bond, BROKE_SHEAR, BROKE_TENSION, INTACT};
 use super::neighbours::{Pair, PairOut};
 use super::particles::Particles;
 
@@ -258,6 +259,258 @@ pub fn linear_blocks(p: &Particles, pairs: &mut [Pair], out: &mut [PairOut], dt:
     blocks(p, pairs, out, dt)
 }
 
+/// Outputs of one block of bonds: the updated bond state and the per-bond outputs.
+#[derive(Default)]
+struct BondOutLanes {
+    fn_: V,
+    fs: [V; 3],
+    mt: [V; 3],
+    mb: [V; 3],
+    f: [V; 3],
+    ta: [V; 3],
+    tb: [V; 3],
+    /// The bond was intact with distinct centres, so its state is written back.
+    live: [bool; LANES],
+    /// New state of a live bond.
+    state: [u8; LANES],
+}
+
+/// `rotate_into_plane` of [`super::contact`] on one lane, same operations in the same order.
+#[inline(always)]
+fn rotate(vx: f64, vy: f64, vz: f64, nx: f64, ny: f64, nz: f64) -> (f64, f64, f64) {
+    let d = vx * nx + vy * ny + vz * nz;
+    let (px, py, pz) = (vx - nx * d, vy - ny * d, vz - nz * d);
+    let lp2 = px * px + py * py + pz * pz;
+    let k = ((vx * vx + vy * vy + vz * vz) / lp2).sqrt();
+    if lp2 > 0.0 {
+        (px * k, py * k, pz * k)
+    } else {
+        (px, py, pz)
+    }
+}
+
+/// The branch-free lane loop of the parallel bond: [`super::contact::pair_geometry`], then
+/// [`super::bond::Bond::update`] and the moments of `bond_pair` in `sim.rs`, the same
+/// operations in the same order. Lanes of bonds that are not intact or whose centres
+/// coincide compute garbage that the caller drops (`live` false).
+///
+/// # Safety
+/// Every `ia[l]`, `ib[l]` is below `p.len()`, and `bs` points to at least `max(kk) + 1` bonds.
+#[inline(always)]
+unsafe fn bond_lanes(
+    p: &Particles,
+    ia: &[usize; LANES],
+    ib: &[usize; LANES],
+    bs: *const Bond,
+    kk: &[usize; LANES],
+    o: &mut BondOutLanes,
+    dt: f64,
+) {
+    let pos = p.pos.as_ptr();
+    let vel = p.vel.as_ptr();
+    let omega = p.omega.as_ptr();
+    let radius = p.radius.as_ptr();
+    let pi = std::f64::consts::PI;
+    for l in 0..LANES {
+        let (a, b) = (ia[l], ib[l]);
+        let q = &*bs.add(kk[l]);
+        let (pa, pb) = (&*pos.add(a), &*pos.add(b));
+        let (xa, ya, za) = (pa.x, pa.y, pa.z);
+        let (xb, yb, zb) = (pb.x, pb.y, pb.z);
+        let (ra, rb) = (*radius.add(a), *radius.add(b));
+        let (va, vb) = (&*vel.add(a), &*vel.add(b));
+        let (wa, wb) = (&*omega.add(a), &*omega.add(b));
+        let dx = xb - xa;
+        let dy = yb - ya;
+        let dz = zb - za;
+        let dist = (dx * dx + dy * dy + dz * dz).sqrt();
+        let live = q.state == INTACT && dist != 0.0;
+        // pair geometry
+        let nx = dx / dist;
+        let ny = dy / dist;
+        let nz = dz / dist;
+        let overlap = ra + rb - dist;
+        let arm = ra - 0.5 * overlap;
+        let px = xa + nx * arm;
+        let py = ya + ny * arm;
+        let pz = za + nz * arm;
+        let (cbx, cby, cbz) = (px - xb, py - yb, pz - zb);
+        let (cax, cay, caz) = (px - xa, py - ya, pz - za);
+        let (wax, way, waz) = (wa.x, wa.y, wa.z);
+        let (wbx, wby, wbz) = (wb.x, wb.y, wb.z);
+        let vbx = vb.x + (wby * cbz - cby * wbz);
+        let vby = vb.y + (wbz * cbx - cbz * wbx);
+        let vbz = vb.z + (wbx * cby - cbx * wby);
+        let vax = va.x + (way * caz - cay * waz);
+        let vay = va.y + (waz * cax - caz * wax);
+        let vaz = va.z + (wax * cay - cax * way);
+        let (vx, vy, vz) = (vbx - vax, vby - vay, vbz - vaz);
+        let vn = vx * nx + vy * ny + vz * nz;
+        let (vsx, vsy, vsz) = (vx - nx * vn, vy - ny * vn, vz - nz * vn);
+        let (dwx, dwy, dwz) = (wbx - wax, wby - way, wbz - waz);
+        // bond update (spec §2.2)
+        let r = q.radius;
+        let r2 = r * r;
+        let area = pi * r2;
+        let inertia = 0.25 * pi * r2 * r2;
+        let polar = 2.0 * inertia;
+        let (tx, ty, tz) = (dwx * dt, dwy * dt, dwz * dt);
+        let twist = nx * tx + ny * ty + nz * tz;
+        let (bx, by, bz) = (tx - nx * twist, ty - ny * twist, tz - nz * twist);
+        let fn_ = q.fn_ - q.kn * area * vn * dt;
+        let (fx0, fy0, fz0) = rotate(q.fs.x, q.fs.y, q.fs.z, nx, ny, nz);
+        let ksa = q.ks * area * dt;
+        let (fsx, fsy, fsz) = (fx0 - vsx * ksa, fy0 - vsy * ksa, fz0 - vsz * ksa);
+        let mtn = (nx * q.mt.x + ny * q.mt.y + nz * q.mt.z) - q.ks * polar * twist;
+        let (mtx, mty, mtz) = (nx * mtn, ny * mtn, nz * mtn);
+        let (mx0, my0, mz0) = rotate(q.mb.x, q.mb.y, q.mb.z, nx, ny, nz);
+        let kni = q.kn * inertia;
+        let (mbx, mby, mbz) = (mx0 - bx * kni, my0 - by * kni, mz0 - bz * kni);
+        // strength check (spec §2.3)
+        let mb_len = (mbx * mbx + mby * mby + mbz * mbz).sqrt();
+        let fs_len = (fsx * fsx + fsy * fsy + fsz * fsz).sqrt();
+        let mt_len = (mtx * mtx + mty * mty + mtz * mtz).sqrt();
+        let sigma = -fn_ / area + mb_len * r / inertia;
+        let tau = fs_len / area + mt_len * r / polar;
+        let tension = sigma >= q.sigma_c;
+        let shear = tau >= q.tau_c;
+        let state = if tension {
+            BROKE_TENSION
+        } else if shear {
+            BROKE_SHEAR
+        } else {
+            INTACT
+        };
+        // force on B, bond moment, and the moments about each centre
+        let fx = nx * fn_ + fsx;
+        let fy = ny * fn_ + fsy;
+        let fz = nz * fn_ + fsz;
+        let (mx, my, mz) = (mtx + mbx, mty + mby, mtz + mbz);
+        let (gx, gy, gz) = (-fx, -fy, -fz);
+        let tax = (cay * gz - gy * caz) - mx;
+        let tay = (caz * gx - gz * cax) - my;
+        let taz = (cax * gy - gx * cay) - mz;
+        let tbx = (cby * fz - fy * cbz) + mx;
+        let tby = (cbz * fx - fz * cbx) + my;
+        let tbz = (cbx * fy - fx * cby) + mz;
+        let carry = live && state == INTACT;
+        let z = |v: f64| if carry { v } else { 0.0 };
+        o.fn_[l] = fn_;
+        o.fs[0][l] = fsx;
+        o.fs[1][l] = fsy;
+        o.fs[2][l] = fsz;
+        o.mt[0][l] = mtx;
+        o.mt[1][l] = mty;
+        o.mt[2][l] = mtz;
+        o.mb[0][l] = mbx;
+        o.mb[1][l] = mby;
+        o.mb[2][l] = mbz;
+        o.f[0][l] = z(fx);
+        o.f[1][l] = z(fy);
+        o.f[2][l] = z(fz);
+        o.ta[0][l] = z(tax);
+        o.ta[1][l] = z(tay);
+        o.ta[2][l] = z(taz);
+        o.tb[0][l] = z(tbx);
+        o.tb[1][l] = z(tby);
+        o.tb[2][l] = z(tbz);
+        o.live[l] = live;
+        o.state[l] = state;
+    }
+}
+
+/// Processes `bonds` in blocks of [`LANES`] (the last padded with copies of its first bond,
+/// whose results are dropped). Returns how many broke.
+#[inline(always)]
+fn bond_blocks_impl(p: &Particles, bonds: &mut [Bond], out: &mut [PairOut], dt: f64) -> usize {
+    let n = p.len();
+    assert!(
+        p.pos.len() == n
+            && p.vel.len() == n
+            && p.omega.len() == n
+            && p.radius.len() == n
+            && bonds.len() == out.len()
+    );
+    let mut ia = [0usize; LANES];
+    let mut ib = [0usize; LANES];
+    let mut kk = [0usize; LANES];
+    let mut res = BondOutLanes::default();
+    let mut broke = 0usize;
+    for (bs, os) in bonds.chunks_mut(LANES).zip(out.chunks_mut(LANES)) {
+        let m = bs.len();
+        for l in 0..LANES {
+            let k = if l < m { l } else { 0 };
+            let (a, b) = (bs[k].a as usize, bs[k].b as usize);
+            assert!(a < n && b < n);
+            ia[l] = a;
+            ib[l] = b;
+            kk[l] = k;
+        }
+        // SAFETY: ball indices checked just above; `kk` indexes `bs`.
+        unsafe { bond_lanes(p, &ia, &ib, bs.as_ptr(), &kk, &mut res, dt) };
+        for (l, (q, o)) in bs.iter_mut().zip(os.iter_mut()).enumerate() {
+            *o = PairOut {
+                f: get(&res.f, l),
+                ta: get(&res.ta, l),
+                tb: get(&res.tb, l),
+            };
+            if res.live[l] {
+                q.fn_ = res.fn_[l];
+                q.fs = get(&res.fs, l);
+                q.mt = get(&res.mt, l);
+                q.mb = get(&res.mb, l);
+                q.state = res.state[l];
+                broke += (res.state[l] != INTACT) as usize;
+            }
+        }
+    }
+    broke
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512dq,avx512vl,avx2,avx")]
+unsafe fn bond_blocks_avx512(
+    p: &Particles,
+    bonds: &mut [Bond],
+    out: &mut [PairOut],
+    dt: f64,
+) -> usize {
+    bond_blocks_impl(p, bonds, out, dt)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,avx")]
+unsafe fn bond_blocks_avx2(
+    p: &Particles,
+    bonds: &mut [Bond],
+    out: &mut [PairOut],
+    dt: f64,
+) -> usize {
+    bond_blocks_impl(p, bonds, out, dt)
+}
+
+/// Parallel-bond forces and moments of `bonds` (spec §2.2–2.3), vectorised across bonds and
+/// bitwise equal to the scalar `bond_pair` of `sim.rs`: a bond that is not intact, or whose
+/// centres coincide, is left as it is with zero outputs; one that breaks keeps its last state
+/// with its new `state` and zero outputs. Returns how many broke.
+pub fn bond_blocks(p: &Particles, bonds: &mut [Bond], out: &mut [PairOut], dt: f64) -> usize {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::is_x86_feature_detected!("avx512f")
+            && std::is_x86_feature_detected!("avx512dq")
+            && std::is_x86_feature_detected!("avx512vl")
+        {
+            // SAFETY: the CPU supports the enabled features (checked just above).
+            return unsafe { bond_blocks_avx512(p, bonds, out, dt) };
+        }
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: as above.
+            return unsafe { bond_blocks_avx2(p, bonds, out, dt) };
+        }
+    }
+    bond_blocks_impl(p, bonds, out, dt)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -362,5 +615,110 @@ mod tests {
         let mut got_out = vec![PairOut::default(); pairs.len()];
         assert_eq!(blocks(&p, &mut got, &mut got_out, dt), expect_touch);
         check(&got, &got_out, "baseline");
+    }
+
+    /// Every lane of the bond kernel equals the scalar bond path bit for bit: intact bonds
+    /// that hold, break in tension or in shear, bonds already broken, coincident centres and
+    /// a last, partial block.
+    #[test]
+    fn bond_lanes_equal_scalar_bitwise() {
+        use crate::dem::bond::{Bond, GONE};
+        use crate::dem::sim::bond_pair;
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(5);
+        let mut p = Particles::default();
+        let n = 48;
+        for i in 0..n {
+            let x = DVec3::new(rng.gen(), rng.gen(), rng.gen()) * 3e-3;
+            p.push(
+                i as u64,
+                x,
+                rng.gen_range(0.4e-3..1.3e-3),
+                2650.0,
+                1e6,
+                4e5,
+                0.5,
+            );
+            p.vel[i] = DVec3::new(rng.gen(), rng.gen(), rng.gen()) - 0.5;
+            p.omega[i] = (DVec3::new(rng.gen(), rng.gen(), rng.gen()) - 0.5) * 100.0;
+        }
+        p.pos[7] = p.pos[6]; // coincident centres
+        let v3 = |rng: &mut rand_pcg::Pcg64, s: f64| {
+            (DVec3::new(rng.gen(), rng.gen(), rng.gen()) - 0.5) * s
+        };
+        let mut bonds = Vec::new();
+        for k in 0..n * 4 + 3 {
+            let a = (k % n) as u32;
+            let b = ((k * 7 + 1) % n) as u32;
+            if a == b {
+                continue;
+            }
+            // Strengths from far above to far below the stresses, so that some bonds hold,
+            // some break in tension and some in shear.
+            let strength = 10f64.powf(rng.gen_range(3.0..9.0));
+            bonds.push(Bond {
+                a: a.min(b),
+                b: a.max(b),
+                radius: rng.gen_range(0.2e-3..0.8e-3),
+                kn: rng.gen_range(1e12..1e14),
+                ks: rng.gen_range(1e11..1e13),
+                sigma_c: strength,
+                tau_c: strength * rng.gen_range(0.2..3.0),
+                fn_: rng.gen_range(-1.0..1.0),
+                fs: if k % 5 == 0 {
+                    DVec3::ZERO
+                } else {
+                    v3(&mut rng, 1.0)
+                },
+                mt: v3(&mut rng, 1e-4),
+                mb: if k % 6 == 0 {
+                    DVec3::ZERO
+                } else {
+                    v3(&mut rng, 1e-4)
+                },
+                state: if k % 11 == 0 { GONE } else { INTACT },
+            });
+        }
+        let dt = 1e-6;
+        let mut expect = bonds.clone();
+        let mut expect_out = vec![PairOut::default(); bonds.len()];
+        let mut expect_broke = 0;
+        for (bd, o) in expect.iter_mut().zip(expect_out.iter_mut()) {
+            expect_broke += bond_pair(&p, bd, o, dt);
+        }
+        let count = |s: u8| expect.iter().filter(|b| b.state == s).count();
+        assert!(
+            count(BROKE_TENSION) > 5 && count(BROKE_SHEAR) > 5 && count(INTACT) > 20,
+            "not every path is exercised: {} tension, {} shear, {} intact",
+            count(BROKE_TENSION),
+            count(BROKE_SHEAR),
+            count(INTACT)
+        );
+        let bits = |x: DVec3| x.to_array().map(f64::to_bits);
+        let check = |got: &[Bond], got_out: &[PairOut], what: &str| {
+            for k in 0..got.len() {
+                let (g, e) = (&got[k], &expect[k]);
+                assert_eq!(g.state, e.state, "{what}: state of bond {k}");
+                assert_eq!(g.fn_.to_bits(), e.fn_.to_bits(), "{what}: fn of bond {k}");
+                assert_eq!(bits(g.fs), bits(e.fs), "{what}: fs of bond {k}");
+                assert_eq!(bits(g.mt), bits(e.mt), "{what}: mt of bond {k}");
+                assert_eq!(bits(g.mb), bits(e.mb), "{what}: mb of bond {k}");
+                let (go, eo) = (&got_out[k], &expect_out[k]);
+                assert_eq!(bits(go.f), bits(eo.f), "{what}: f of bond {k}");
+                assert_eq!(bits(go.ta), bits(eo.ta), "{what}: ta of bond {k}");
+                assert_eq!(bits(go.tb), bits(eo.tb), "{what}: tb of bond {k}");
+            }
+        };
+        let mut got = bonds.clone();
+        let mut got_out = vec![PairOut::default(); bonds.len()];
+        assert_eq!(bond_blocks(&p, &mut got, &mut got_out, dt), expect_broke);
+        check(&got, &got_out, "dispatched");
+        let mut got = bonds.clone();
+        let mut got_out = vec![PairOut::default(); bonds.len()];
+        assert_eq!(
+            bond_blocks_impl(&p, &mut got, &mut got_out, dt),
+            expect_broke
+        );
+        check(&got, &got_out, "baseline");
+        assert_ne!(bonds.len() % LANES, 0, "the last block should be partial");
     }
 }

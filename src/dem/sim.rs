@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 
 use super::bond::{Bond, BreakEvent, BreakMode, BROKE_SHEAR, BROKE_TENSION, GONE, INTACT};
 use super::contact::{linear_force, pair_geometry, series, LinearParams};
-use super::kernel::{linear_blocks, LANES};
+use super::kernel::{bond_blocks, linear_blocks, LANES};
 use super::neighbours::{build_pairs, spatial_order, Incidence, NeighbourScratch, Pair, PairOut};
 use super::params::{positive, BallMaterial, BondMaterial, DemParams};
 use super::particles::Particles;
@@ -1106,49 +1106,57 @@ fn contact_pair(p: &Particles, q: &mut Pair, o: &mut PairOut, bn: f64, bs: f64, 
 }
 
 /// Stage 3: parallel-bond forces and moments, in parallel. Returns how many broke.
+///
+/// Blocks of bonds go through the vectorised kernel ([`super::kernel::bond_blocks`]), which
+/// is bitwise equal to [`bond_pair`].
 fn bond_stage(p: &Particles, bonds: &mut [Bond], out: &mut [PairOut], dt: f64) -> usize {
+    const CHUNK: usize = 64 * LANES;
     bonds
-        .par_iter_mut()
-        .zip(out.par_iter_mut())
-        .with_min_len(1024)
-        .map(|(bd, o)| {
-            if bd.state != INTACT {
-                *o = PairOut::default();
-                return 0usize;
-            }
-            let (a, b) = (bd.a as usize, bd.b as usize);
-            let (xa, xb) = (p.pos[a], p.pos[b]);
-            let d = xb - xa;
-            let dist = d.length();
-            if dist == 0.0 {
-                *o = PairOut::default();
-                return 0;
-            }
-            let g = pair_geometry(
-                xa,
-                xb,
-                d,
-                dist,
-                p.radius[a],
-                p.radius[b],
-                p.vel[a],
-                p.vel[b],
-                p.omega[a],
-                p.omega[b],
-            );
-            let (f, m) = bd.update(&g, dt);
-            if bd.state != INTACT {
-                *o = PairOut::default();
-                return 1;
-            }
-            *o = PairOut {
-                f,
-                ta: (g.point - xa).cross(-f) - m,
-                tb: (g.point - xb).cross(f) + m,
-            };
-            0
-        })
+        .par_chunks_mut(CHUNK)
+        .zip(out.par_chunks_mut(CHUNK))
+        .map(|(bs, os)| bond_blocks(p, bs, os, dt))
         .sum()
+}
+
+/// The parallel bond of one pair (scalar path): the reference that the vectorised kernel is
+/// tested against, bit for bit. Returns 1 when the bond broke this step.
+#[cfg(test)]
+pub(crate) fn bond_pair(p: &Particles, bd: &mut Bond, o: &mut PairOut, dt: f64) -> usize {
+    if bd.state != INTACT {
+        *o = PairOut::default();
+        return 0;
+    }
+    let (a, b) = (bd.a as usize, bd.b as usize);
+    let (xa, xb) = (p.pos[a], p.pos[b]);
+    let d = xb - xa;
+    let dist = d.length();
+    if dist == 0.0 {
+        *o = PairOut::default();
+        return 0;
+    }
+    let g = pair_geometry(
+        xa,
+        xb,
+        d,
+        dist,
+        p.radius[a],
+        p.radius[b],
+        p.vel[a],
+        p.vel[b],
+        p.omega[a],
+        p.omega[b],
+    );
+    let (f, m) = bd.update(&g, dt);
+    if bd.state != INTACT {
+        *o = PairOut::default();
+        return 1;
+    }
+    *o = PairOut {
+        f,
+        ta: (g.point - xa).cross(-f) - m,
+        tb: (g.point - xb).cross(f) + m,
+    };
+    0
 }
 
 /// Stage 4: ball–wall forces on each wall's candidates, and the wall's measured stress.
