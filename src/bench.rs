@@ -304,6 +304,96 @@ pub const LIGGGHTS_HINT: &str = "LIGGGHTS is not installed (no `liggghts` and `m
 install it with `apt-get install -y liggghts` (Debian/Ubuntu, LIGGGHTS-PUBLIC 3.8) to get the \
 side-by-side figure";
 
+/// The LIGGGHTS data file and input of the shared benchmark scaled as [`tile_packing`]
+/// scales the packing (`sanding bench --tile ... --liggghts`): the atoms (`id type diameter
+/// density x y z`) copied or cropped the same way, the box and every wall plane that stood at
+/// the old upper bound moved to the new one.
+fn tile_liggghts(data: &str, input: &str, f: [f64; 3]) -> Result<(String, String), DemError> {
+    let bad = |m: &str| DemError::Format(format!("LIGGGHTS data file: {m}"));
+    let mut lines = data.lines();
+    let (mut lo, mut hi) = (DVec3::ZERO, DVec3::ZERO);
+    let mut found = 0;
+    for l in lines.by_ref() {
+        let t: Vec<&str> = l.split_whitespace().collect();
+        for (k, key) in ["xlo", "ylo", "zlo"].iter().enumerate() {
+            if t.len() >= 4 && t[2] == *key {
+                lo[k] = t[0].parse().map_err(|_| bad(l))?;
+                hi[k] = t[1].parse().map_err(|_| bad(l))?;
+                found += 1;
+            }
+        }
+        if l.trim() == "Atoms" {
+            break;
+        }
+    }
+    if found != 3 {
+        return Err(bad("no xlo/ylo/zlo box lines before `Atoms`"));
+    }
+    let mut atoms = Vec::new();
+    let mut extra = Vec::new();
+    for l in lines.filter(|l| !l.trim().is_empty()) {
+        let t: Vec<f64> = l
+            .split_whitespace()
+            .map(|x| x.parse::<f64>())
+            .collect::<Result<_, _>>()
+            .map_err(|_| bad(l))?;
+        if t.len() < 7 {
+            return Err(bad(l));
+        }
+        atoms.push((DVec3::new(t[4], t[5], t[6]), 0.5 * t[2]));
+        extra.push((t[1], t[3]));
+    }
+    // Keep each tiled ball's type and density: tile_packing keeps the input order per copy.
+    let (tiled, (_, new_hi)) = tile_packing(&atoms, (lo, hi), f).map_err(DemError::Format)?;
+    let mut kept = Vec::with_capacity(atoms.len());
+    let cropped = |x: DVec3, r: f64| (0..3).any(|k| f[k] < 1.0 && x[k] + r > new_hi[k]);
+    for (k, &(x, r)) in atoms.iter().enumerate() {
+        if !cropped(x, r) {
+            kept.push(k);
+        }
+    }
+    let mut out =
+        format!(
+        "DEM benchmark dense packing, tiled {} x {} x {} (SI units)\n\n{} atoms\n2 atom types\n\n\
+         {:e} {:e} xlo xhi\n{:e} {:e} ylo yhi\n{:e} {:e} zlo zhi\n\nAtoms\n\n",
+        f[0], f[1], f[2], tiled.len(), lo.x, new_hi.x, lo.y, new_hi.y, lo.z, new_hi.z
+    );
+    for (i, &(x, r)) in tiled.iter().enumerate() {
+        let (ty, rho) = extra[kept[i % kept.len()]];
+        out.push_str(&format!(
+            "{} {} {:e} {} {:e} {:e} {:e}\n",
+            i + 1,
+            ty,
+            2.0 * r,
+            rho,
+            x.x,
+            x.y,
+            x.z
+        ));
+    }
+    let script = input
+        .lines()
+        .map(|l| {
+            let t: Vec<&str> = l.split_whitespace().collect();
+            for (k, key) in ["xplane", "yplane", "zplane"].iter().enumerate() {
+                if let Some(p) = t.iter().position(|w| w == key) {
+                    if let Some(v) = t.get(p + 1).and_then(|v| v.parse::<f64>().ok()) {
+                        if (v - hi[k]).abs() <= 1e-12 && new_hi[k] != hi[k] {
+                            let mut t: Vec<String> = t.iter().map(|s| s.to_string()).collect();
+                            t[p + 1] = format!("{:e}", new_hi[k]);
+                            return t.join(" ");
+                        }
+                    }
+                }
+            }
+            l.to_string()
+        })
+        .collect::<Vec<_>>()
+        .join("\n")
+        + "\n";
+    Ok((out, script))
+}
+
 /// Runs LIGGGHTS on the shared benchmark input (`dir` holds `liggghts-bench.in` and
 /// `bench_liggghts.data.gz`, as `../shared/bench/` does) with `ranks` MPI ranks, `warmup`
 /// untimed and `steps` timed steps, in a temporary folder that is removed afterwards. This is
@@ -313,6 +403,7 @@ pub fn run_liggghts(
     ranks: usize,
     warmup: u64,
     steps: u64,
+    tile: Option<[f64; 3]>,
 ) -> Result<Option<LiggghtsResult>, DemError> {
     let (Some(liggghts), Some(mpirun)) = (find_in_path("liggghts"), find_in_path("mpirun")) else {
         return Ok(None);
@@ -331,9 +422,14 @@ pub fn run_liggghts(
     std::fs::create_dir_all(&work)?;
     let result = (|| -> Result<LiggghtsResult, DemError> {
         let mut gz = flate2::read::GzDecoder::new(std::fs::File::open(&data)?);
-        let mut unzipped = std::fs::File::create(work.join("bench_liggghts.data"))?;
-        std::io::copy(&mut gz, &mut unzipped)?;
-        std::fs::copy(&input, work.join("liggghts-bench.in"))?;
+        let mut text = String::new();
+        gz.read_to_string(&mut text)?;
+        let mut script = std::fs::read_to_string(&input)?;
+        if let Some(f) = tile {
+            (text, script) = tile_liggghts(&text, &script, f)?;
+        }
+        std::fs::write(work.join("bench_liggghts.data"), text)?;
+        std::fs::write(work.join("liggghts-bench.in"), script)?;
         let out = std::process::Command::new(mpirun)
             .current_dir(&work)
             .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
@@ -434,5 +530,42 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("every ball"), "{e}");
+    }
+
+    /// The LIGGGHTS data file is tiled as the packing is (same balls, same box), and the wall
+    /// planes at the old upper bound move to the new one.
+    #[test]
+    fn tile_liggghts_matches_tile_packing() {
+        let data = "title\n\n2 atoms\n2 atom types\n\n0 1 xlo xhi\n0 1 ylo yhi\n0 1 zlo zhi\n\n\
+                    Atoms\n\n1 1 1.0 2650.0 0.4 0.5 0.5\n2 1 0.6 2650.0 0.8 0.5 0.5\n";
+        let input = "fix a all wall/gran primitive type 2 xplane 0.0\n\
+                     fix b all wall/gran primitive type 2 xplane 1\n\
+                     fix c all wall/gran primitive type 2 yplane 1\nrun 10";
+        let balls = [
+            (DVec3::new(0.4, 0.5, 0.5), 0.5),
+            (DVec3::new(0.8, 0.5, 0.5), 0.3),
+        ];
+        let f = [3.0, 0.9, 1.0];
+        let (t, (_, hi)) = tile_packing(&balls, (DVec3::ZERO, DVec3::ONE), f).unwrap();
+        let (d, inp) = tile_liggghts(data, input, f).unwrap();
+        assert!(d.contains(&format!("{} atoms", t.len())));
+        let atoms: Vec<Vec<f64>> = d
+            .split("Atoms")
+            .nth(1)
+            .unwrap()
+            .lines()
+            .filter(|l| !l.trim().is_empty())
+            .map(|l| l.split_whitespace().map(|x| x.parse().unwrap()).collect())
+            .collect();
+        assert_eq!(atoms.len(), t.len());
+        for (a, (x, r)) in atoms.iter().zip(&t) {
+            assert_eq!((a[2], a[3]), (2.0 * r, 2650.0));
+            assert_eq!(DVec3::new(a[4], a[5], a[6]), *x);
+        }
+        let planes: Vec<&str> = inp.lines().collect();
+        assert!(planes[0].ends_with("xplane 0.0"));
+        assert!(planes[1].ends_with(&format!("xplane {:e}", hi.x)));
+        assert!(planes[2].ends_with(&format!("yplane {:e}", hi.y)));
+        assert_eq!(planes[3], "run 10");
     }
 }

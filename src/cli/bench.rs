@@ -50,7 +50,7 @@ pub struct BenchArgs {
     /// Scale the --packing for a cost-against-size curve: FX,FY,FZ per axis, a whole number
     /// of side-by-side copies (1 to 100) or a fraction in (0, 1) that keeps a corner of the box
     /// (e.g. 5,4,1 makes 1,000,000 balls of the shared packing, 0.45,0.45,1 about 10,000).
-    /// Walls move to the new box. Not with --liggghts, which times the shared input.
+    /// Walls move to the new box. With --liggghts, LIGGGHTS runs the same scaled packing.
     #[arg(long, value_name = "FX,FY,FZ")]
     tile: Option<String>,
     /// Number of balls of a generated packing.
@@ -118,6 +118,7 @@ pub fn run(a: BenchArgs) -> anyhow::Result<()> {
         .build()?;
     let mut bounds = a.r#box.as_deref().map(parse_box).transpose()?;
     let mut packing = a.packing.as_deref().map(read_packing).transpose()?;
+    let mut tile = None;
     if let Some(t) = a.tile.as_deref() {
         let v: Vec<f64> = t
             .split(',')
@@ -127,11 +128,6 @@ pub fn run(a: BenchArgs) -> anyhow::Result<()> {
         if v.len() != 3 {
             bail!("--tile must be three numbers FX,FY,FZ, got {}", v.len());
         }
-        if a.liggghts {
-            bail!(
-                "--tile cannot be combined with --liggghts, which times the shared input as it is"
-            );
-        }
         let Some(balls) = packing.as_deref() else {
             bail!("--tile needs a --packing file to scale");
         };
@@ -140,6 +136,7 @@ pub fn run(a: BenchArgs) -> anyhow::Result<()> {
             .map_err(|e| anyhow::anyhow!("--tile: {e}"))?;
         packing = Some(tiled);
         bounds = Some(nb);
+        tile = Some([v[0], v[1], v[2]]);
     }
     let model = match (a.model, packing.is_some()) {
         (Model::Table2, _) | (Model::Auto, false) => BenchModel::Table2,
@@ -220,7 +217,7 @@ pub fn run(a: BenchArgs) -> anyhow::Result<()> {
                     a.steps
                 );
             }
-            match run_liggghts(&dir, ranks, a.warmup, a.steps)? {
+            match run_liggghts(&dir, ranks, a.warmup, a.steps, tile)? {
                 None => eprintln!("{LIGGGHTS_HINT}"),
                 Some(l) => {
                     let ratio = linear_rate.map(|s| s / l.particle_steps_per_s);
@@ -229,7 +226,15 @@ pub fn run(a: BenchArgs) -> anyhow::Result<()> {
                         v["sanding_over_liggghts"] = serde_json::json!(ratio);
                         println!("{v}");
                     } else {
-                        println!("LIGGGHTS 3.8 ({} ranks, same input)", l.ranks);
+                        println!(
+                            "LIGGGHTS 3.8 ({} ranks, same {})",
+                            l.ranks,
+                            if tile.is_some() {
+                                "tiled packing"
+                            } else {
+                                "input"
+                            }
+                        );
                         println!("  particles            {}", l.particles);
                         if let Some(c) = l.contacts {
                             println!("  contacts end         {c}");
