@@ -46,6 +46,75 @@ fn series(a: f64, b: f64) -> f64 {
     }
 }
 
+/// The pair geometry of one lane: [`super::contact::pair_geometry`] with the same operations
+/// in the same order, on scalars (so that the lane loops that call it vectorise).
+struct LaneGeometry {
+    dist2: f64,
+    dist: f64,
+    rsum: f64,
+    n: (f64, f64, f64),
+    overlap: f64,
+    /// contact point − xa
+    ca: (f64, f64, f64),
+    /// contact point − xb
+    cb: (f64, f64, f64),
+    vn: f64,
+    vs: (f64, f64, f64),
+    /// ωB − ωA
+    dw: (f64, f64, f64),
+}
+
+/// # Safety
+/// `a` and `b` are below `p.len()`.
+#[inline(always)]
+unsafe fn lane_geometry(p: &Particles, a: usize, b: usize) -> LaneGeometry {
+    let (pa, pb) = (&*p.pos.as_ptr().add(a), &*p.pos.as_ptr().add(b));
+    let (xa, ya, za) = (pa.x, pa.y, pa.z);
+    let (xb, yb, zb) = (pb.x, pb.y, pb.z);
+    let (ra, rb) = (*p.radius.as_ptr().add(a), *p.radius.as_ptr().add(b));
+    let (va, vb) = (&*p.vel.as_ptr().add(a), &*p.vel.as_ptr().add(b));
+    let (wa, wb) = (&*p.omega.as_ptr().add(a), &*p.omega.as_ptr().add(b));
+    let dx = xb - xa;
+    let dy = yb - ya;
+    let dz = zb - za;
+    let dist2 = dx * dx + dy * dy + dz * dz;
+    let rsum = ra + rb;
+    let dist = dist2.sqrt();
+    let nx = dx / dist;
+    let ny = dy / dist;
+    let nz = dz / dist;
+    let overlap = rsum - dist;
+    let arm = ra - 0.5 * overlap;
+    let px = xa + nx * arm;
+    let py = ya + ny * arm;
+    let pz = za + nz * arm;
+    let (cbx, cby, cbz) = (px - xb, py - yb, pz - zb);
+    let (cax, cay, caz) = (px - xa, py - ya, pz - za);
+    let (wax, way, waz) = (wa.x, wa.y, wa.z);
+    let (wbx, wby, wbz) = (wb.x, wb.y, wb.z);
+    // v = (vb + wb × cb) − (va + wa × ca)
+    let vbx = vb.x + (wby * cbz - cby * wbz);
+    let vby = vb.y + (wbz * cbx - cbz * wbx);
+    let vbz = vb.z + (wbx * cby - cbx * wby);
+    let vax = va.x + (way * caz - cay * waz);
+    let vay = va.y + (waz * cax - caz * wax);
+    let vaz = va.z + (wax * cay - cax * way);
+    let (vx, vy, vz) = (vbx - vax, vby - vay, vbz - vaz);
+    let vn = vx * nx + vy * ny + vz * nz;
+    LaneGeometry {
+        dist2,
+        dist,
+        rsum,
+        n: (nx, ny, nz),
+        overlap,
+        ca: (cax, cay, caz),
+        cb: (cbx, cby, cbz),
+        vn,
+        vs: (vx - nx * vn, vy - ny * vn, vz - nz * vn),
+        dw: (wbx - wax, wby - way, wbz - waz),
+    }
+}
+
 /// The branch-free lane loop (no viscous dashpots: the caller uses the scalar path then).
 /// Inputs are read straight from the particle arrays (the compiler emits vector gathers;
 /// copying them into lane arrays first stalls on store forwarding).
@@ -63,51 +132,18 @@ unsafe fn lanes(
     o: &mut Out,
     dt: f64,
 ) {
-    let pos = p.pos.as_ptr();
-    let vel = p.vel.as_ptr();
-    let omega = p.omega.as_ptr();
-    let radius = p.radius.as_ptr();
     let knp = p.kn.as_ptr();
     let ksp = p.ks.as_ptr();
     let fric = p.friction.as_ptr();
     for l in 0..LANES {
         let (a, b) = (ia[l], ib[l]);
-        let (pa, pb) = (&*pos.add(a), &*pos.add(b));
-        let (xa, ya, za) = (pa.x, pa.y, pa.z);
-        let (xb, yb, zb) = (pb.x, pb.y, pb.z);
-        let (ra, rb) = (*radius.add(a), *radius.add(b));
-        let (va, vb) = (&*vel.add(a), &*vel.add(b));
-        let (wa, wb) = (&*omega.add(a), &*omega.add(b));
-        let dx = xb - xa;
-        let dy = yb - ya;
-        let dz = zb - za;
-        let dist2 = dx * dx + dy * dy + dz * dz;
-        let rsum = ra + rb;
-        let touch = !(dist2 >= rsum * rsum || dist2 == 0.0);
-        let dist = dist2.sqrt();
-        let nx = dx / dist;
-        let ny = dy / dist;
-        let nz = dz / dist;
-        let overlap = rsum - dist;
-        let arm = ra - 0.5 * overlap;
-        let px = xa + nx * arm;
-        let py = ya + ny * arm;
-        let pz = za + nz * arm;
-        // point − xb and point − xa
-        let (cbx, cby, cbz) = (px - xb, py - yb, pz - zb);
-        let (cax, cay, caz) = (px - xa, py - ya, pz - za);
-        let (wax, way, waz) = (wa.x, wa.y, wa.z);
-        let (wbx, wby, wbz) = (wb.x, wb.y, wb.z);
-        // v = (vb + wb × cb) − (va + wa × ca)
-        let vbx = vb.x + (wby * cbz - cby * wbz);
-        let vby = vb.y + (wbz * cbx - cbz * wbx);
-        let vbz = vb.z + (wbx * cby - cbx * wby);
-        let vax = va.x + (way * caz - cay * waz);
-        let vay = va.y + (waz * cax - caz * wax);
-        let vaz = va.z + (wax * cay - cax * way);
-        let (vx, vy, vz) = (vbx - vax, vby - vay, vbz - vaz);
-        let vn = vx * nx + vy * ny + vz * nz;
-        let (vsx, vsy, vsz) = (vx - nx * vn, vy - ny * vn, vz - nz * vn);
+        let g = lane_geometry(p, a, b);
+        let touch = !(g.dist2 >= g.rsum * g.rsum || g.dist2 == 0.0);
+        let (nx, ny, nz) = g.n;
+        let (cax, cay, caz) = g.ca;
+        let (cbx, cby, cbz) = g.cb;
+        let (vsx, vsy, vsz) = g.vs;
+        let overlap = g.overlap;
         let kn = series(*knp.add(a), *knp.add(b));
         let ks = series(*ksp.add(a), *ksp.add(b));
         let mu = (*fric.add(a)).min(*fric.add(b));
@@ -227,36 +263,45 @@ fn blocks(p: &Particles, pairs: &mut [Pair], out: &mut [PairOut], dt: f64) -> us
     touching
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,avx512dq,avx512vl,avx2,avx")]
-unsafe fn blocks_avx512(p: &Particles, pairs: &mut [Pair], out: &mut [PairOut], dt: f64) -> usize {
-    blocks(p, pairs, out, dt)
+/// Defines `pub fn $name`, which runs `$imp` compiled for AVX-512 or AVX2 when the CPU has
+/// them (checked at run time), else the baseline build. The results are the same on every
+/// path (IEEE `+ − × ÷ sqrt`, no fused multiply-adds).
+macro_rules! simd_dispatch {
+    ($(#[$m:meta])* pub fn $name:ident($($arg:ident: $ty:ty),*) -> $ret:ty => $imp:ident) => {
+        $(#[$m])*
+        pub fn $name($($arg: $ty),*) -> $ret {
+            #[cfg(target_arch = "x86_64")]
+            {
+                #[target_feature(enable = "avx512f,avx512dq,avx512vl,avx2,avx")]
+                unsafe fn avx512($($arg: $ty),*) -> $ret {
+                    $imp($($arg),*)
+                }
+                #[target_feature(enable = "avx2,avx")]
+                unsafe fn avx2($($arg: $ty),*) -> $ret {
+                    $imp($($arg),*)
+                }
+                if std::is_x86_feature_detected!("avx512f")
+                    && std::is_x86_feature_detected!("avx512dq")
+                    && std::is_x86_feature_detected!("avx512vl")
+                {
+                    // SAFETY: the CPU supports the enabled features (checked just above).
+                    return unsafe { avx512($($arg),*) };
+                }
+                if std::is_x86_feature_detected!("avx2") {
+                    // SAFETY: as above.
+                    return unsafe { avx2($($arg),*) };
+                }
+            }
+            $imp($($arg),*)
+        }
+    };
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,avx")]
-unsafe fn blocks_avx2(p: &Particles, pairs: &mut [Pair], out: &mut [PairOut], dt: f64) -> usize {
-    blocks(p, pairs, out, dt)
-}
-
-/// Linear contact forces of `pairs`, without viscous dashpots. Returns the number of
-/// touching pairs.
-pub fn linear_blocks(p: &Particles, pairs: &mut [Pair], out: &mut [PairOut], dt: f64) -> usize {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::is_x86_feature_detected!("avx512f")
-            && std::is_x86_feature_detected!("avx512dq")
-            && std::is_x86_feature_detected!("avx512vl")
-        {
-            // SAFETY: the CPU supports the enabled features (checked just above).
-            return unsafe { blocks_avx512(p, pairs, out, dt) };
-        }
-        if std::is_x86_feature_detected!("avx2") {
-            // SAFETY: as above.
-            return unsafe { blocks_avx2(p, pairs, out, dt) };
-        }
-    }
-    blocks(p, pairs, out, dt)
+simd_dispatch! {
+    /// Linear contact forces of `pairs`, without viscous dashpots. Returns the number of
+    /// touching pairs.
+    pub fn linear_blocks(p: &Particles, pairs: &mut [Pair], out: &mut [PairOut], dt: f64) -> usize
+        => blocks
 }
 
 /// Outputs of one block of bonds: the updated bond state and the per-bond outputs.
@@ -306,48 +351,18 @@ unsafe fn bond_lanes(
     o: &mut BondOutLanes,
     dt: f64,
 ) {
-    let pos = p.pos.as_ptr();
-    let vel = p.vel.as_ptr();
-    let omega = p.omega.as_ptr();
-    let radius = p.radius.as_ptr();
     let pi = std::f64::consts::PI;
     for l in 0..LANES {
         let (a, b) = (ia[l], ib[l]);
         let q = &*bs.add(kk[l]);
-        let (pa, pb) = (&*pos.add(a), &*pos.add(b));
-        let (xa, ya, za) = (pa.x, pa.y, pa.z);
-        let (xb, yb, zb) = (pb.x, pb.y, pb.z);
-        let (ra, rb) = (*radius.add(a), *radius.add(b));
-        let (va, vb) = (&*vel.add(a), &*vel.add(b));
-        let (wa, wb) = (&*omega.add(a), &*omega.add(b));
-        let dx = xb - xa;
-        let dy = yb - ya;
-        let dz = zb - za;
-        let dist = (dx * dx + dy * dy + dz * dz).sqrt();
-        let live = q.state == INTACT && dist != 0.0;
-        // pair geometry
-        let nx = dx / dist;
-        let ny = dy / dist;
-        let nz = dz / dist;
-        let overlap = ra + rb - dist;
-        let arm = ra - 0.5 * overlap;
-        let px = xa + nx * arm;
-        let py = ya + ny * arm;
-        let pz = za + nz * arm;
-        let (cbx, cby, cbz) = (px - xb, py - yb, pz - zb);
-        let (cax, cay, caz) = (px - xa, py - ya, pz - za);
-        let (wax, way, waz) = (wa.x, wa.y, wa.z);
-        let (wbx, wby, wbz) = (wb.x, wb.y, wb.z);
-        let vbx = vb.x + (wby * cbz - cby * wbz);
-        let vby = vb.y + (wbz * cbx - cbz * wbx);
-        let vbz = vb.z + (wbx * cby - cbx * wby);
-        let vax = va.x + (way * caz - cay * waz);
-        let vay = va.y + (waz * cax - caz * wax);
-        let vaz = va.z + (wax * cay - cax * way);
-        let (vx, vy, vz) = (vbx - vax, vby - vay, vbz - vaz);
-        let vn = vx * nx + vy * ny + vz * nz;
-        let (vsx, vsy, vsz) = (vx - nx * vn, vy - ny * vn, vz - nz * vn);
-        let (dwx, dwy, dwz) = (wbx - wax, wby - way, wbz - waz);
+        let g = lane_geometry(p, a, b);
+        let live = q.state == INTACT && g.dist != 0.0;
+        let (nx, ny, nz) = g.n;
+        let (cax, cay, caz) = g.ca;
+        let (cbx, cby, cbz) = g.cb;
+        let (vsx, vsy, vsz) = g.vs;
+        let (dwx, dwy, dwz) = g.dw;
+        let vn = g.vn;
         // bond update (spec §2.2)
         let r = q.radius;
         let r2 = r * r;
@@ -467,48 +482,13 @@ fn bond_blocks_impl(p: &Particles, bonds: &mut [Bond], out: &mut [PairOut], dt: 
     broke
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,avx512dq,avx512vl,avx2,avx")]
-unsafe fn bond_blocks_avx512(
-    p: &Particles,
-    bonds: &mut [Bond],
-    out: &mut [PairOut],
-    dt: f64,
-) -> usize {
-    bond_blocks_impl(p, bonds, out, dt)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,avx")]
-unsafe fn bond_blocks_avx2(
-    p: &Particles,
-    bonds: &mut [Bond],
-    out: &mut [PairOut],
-    dt: f64,
-) -> usize {
-    bond_blocks_impl(p, bonds, out, dt)
-}
-
-/// Parallel-bond forces and moments of `bonds` (spec §2.2–2.3), vectorised across bonds and
-/// bitwise equal to the scalar `bond_pair` of `sim.rs`: a bond that is not intact, or whose
-/// centres coincide, is left as it is with zero outputs; one that breaks keeps its last state
-/// with its new `state` and zero outputs. Returns how many broke.
-pub fn bond_blocks(p: &Particles, bonds: &mut [Bond], out: &mut [PairOut], dt: f64) -> usize {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::is_x86_feature_detected!("avx512f")
-            && std::is_x86_feature_detected!("avx512dq")
-            && std::is_x86_feature_detected!("avx512vl")
-        {
-            // SAFETY: the CPU supports the enabled features (checked just above).
-            return unsafe { bond_blocks_avx512(p, bonds, out, dt) };
-        }
-        if std::is_x86_feature_detected!("avx2") {
-            // SAFETY: as above.
-            return unsafe { bond_blocks_avx2(p, bonds, out, dt) };
-        }
-    }
-    bond_blocks_impl(p, bonds, out, dt)
+simd_dispatch! {
+    /// Parallel-bond forces and moments of `bonds` (spec §2.2–2.3), vectorised across bonds
+    /// and bitwise equal to the scalar `bond_pair` of `sim.rs`: a bond that is not intact, or
+    /// whose centres coincide, is left as it is with zero outputs; one that breaks keeps its
+    /// last state with its new `state` and zero outputs. Returns how many broke.
+    pub fn bond_blocks(p: &Particles, bonds: &mut [Bond], out: &mut [PairOut], dt: f64) -> usize
+        => bond_blocks_impl
 }
 
 #[cfg(test)]
@@ -517,26 +497,34 @@ mod tests {
     use crate::dem::contact::{linear_force, pair_geometry, series, LinearParams};
     use rand::{Rng, SeedableRng};
 
+    /// `n` balls at random in a 3 mm cube with random velocities and spins; `props` gives
+    /// each ball's (kn, ks, friction).
+    fn random_balls(
+        rng: &mut rand_pcg::Pcg64,
+        n: usize,
+        props: impl Fn(&mut rand_pcg::Pcg64, usize) -> (f64, f64, f64),
+    ) -> Particles {
+        let mut p = Particles::default();
+        for i in 0..n {
+            let x = DVec3::new(rng.gen(), rng.gen(), rng.gen()) * 3e-3;
+            let r = rng.gen_range(0.4e-3..1.3e-3);
+            let (kn, ks, mu) = props(rng, i);
+            p.push(i as u64, x, r, 2650.0, kn, ks, mu);
+            p.vel[i] = DVec3::new(rng.gen(), rng.gen(), rng.gen()) - 0.5;
+            p.omega[i] = (DVec3::new(rng.gen(), rng.gen(), rng.gen()) - 0.5) * 100.0;
+        }
+        p
+    }
+
     /// Every lane equals the scalar path bit for bit, on every instruction set.
     #[test]
     fn lanes_equal_scalar_bitwise() {
         let mut rng = rand_pcg::Pcg64::seed_from_u64(3);
-        let mut p = Particles::default();
         let n = 64;
-        for i in 0..n {
-            let x = DVec3::new(rng.gen(), rng.gen(), rng.gen()) * 3e-3;
-            p.push(
-                i as u64,
-                x,
-                rng.gen_range(0.4e-3..1.3e-3),
-                2650.0,
-                rng.gen_range(1e5..1e7),
-                rng.gen_range(0.0..1e6),
-                if i % 7 == 0 { 0.0 } else { rng.gen() },
-            );
-            p.vel[i] = DVec3::new(rng.gen(), rng.gen(), rng.gen()) - 0.5;
-            p.omega[i] = (DVec3::new(rng.gen(), rng.gen(), rng.gen()) - 0.5) * 100.0;
-        }
+        let mut p = random_balls(&mut rng, n, |rng, i| {
+            let mu = if i % 7 == 0 { 0.0 } else { rng.gen() };
+            (rng.gen_range(1e5..1e7), rng.gen_range(0.0..1e6), mu)
+        });
         p.pos[5] = p.pos[4]; // coincident centres
         let mut pairs = Vec::new();
         for a in 0..n as u32 {
@@ -625,22 +613,8 @@ mod tests {
         use crate::dem::bond::{Bond, GONE};
         use crate::dem::sim::bond_pair;
         let mut rng = rand_pcg::Pcg64::seed_from_u64(5);
-        let mut p = Particles::default();
         let n = 48;
-        for i in 0..n {
-            let x = DVec3::new(rng.gen(), rng.gen(), rng.gen()) * 3e-3;
-            p.push(
-                i as u64,
-                x,
-                rng.gen_range(0.4e-3..1.3e-3),
-                2650.0,
-                1e6,
-                4e5,
-                0.5,
-            );
-            p.vel[i] = DVec3::new(rng.gen(), rng.gen(), rng.gen()) - 0.5;
-            p.omega[i] = (DVec3::new(rng.gen(), rng.gen(), rng.gen()) - 0.5) * 100.0;
-        }
+        let mut p = random_balls(&mut rng, n, |_, _| (1e6, 4e5, 0.5));
         p.pos[7] = p.pos[6]; // coincident centres
         let v3 = |rng: &mut rand_pcg::Pcg64, s: f64| {
             (DVec3::new(rng.gen(), rng.gen(), rng.gen()) - 0.5) * s
