@@ -110,8 +110,16 @@ pub fn read_packing(path: &Path) -> Result<Vec<(DVec3, f64)>, DemError> {
     Ok(out)
 }
 
-/// Balls `(centre, radius)` and the wall box `(lo, hi)` of [`tile_packing`].
-pub type TiledPacking = (Vec<(DVec3, f64)>, (DVec3, DVec3));
+/// A packing scaled by [`tile_packing`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Tiled {
+    /// Centre and radius of each ball.
+    pub balls: Vec<(DVec3, f64)>,
+    /// For each ball, the index of the input ball it copies.
+    pub source: Vec<usize>,
+    /// The new wall box `(lo, hi)`; `lo` is the old one's.
+    pub bounds: (DVec3, DVec3),
+}
 
 /// A packing scaled for the cost-against-size curve (issue 7): along each axis a whole
 /// factor `n` ≥ 1 puts `n` copies of the packing side by side, a factor in (0, 1) keeps the
@@ -125,12 +133,12 @@ pub fn tile_packing(
     balls: &[(DVec3, f64)],
     bounds: (DVec3, DVec3),
     factors: [f64; 3],
-) -> Result<TiledPacking, String> {
+) -> Result<Tiled, String> {
     let (lo, hi) = bounds;
     let (blo, bhi) = bounding_box(balls);
     let period = (bhi - blo).max(hi - lo);
     let mut copies = [1usize; 3];
-    let (mut new_lo, mut new_hi) = (lo, hi);
+    let mut new_hi = hi;
     for k in 0..3 {
         let f = factors[k];
         if (1.0..=100.0).contains(&f) && f.fract() == 0.0 {
@@ -146,27 +154,34 @@ pub fn tile_packing(
                 ["x", "y", "z"][k]
             ));
         }
-        new_lo[k] = lo[k];
     }
-    let cropped = |x: DVec3, r: f64| (0..3).any(|k| factors[k] < 1.0 && x[k] + r > new_hi[k]);
-    let mut out = Vec::with_capacity(balls.len() * copies.iter().product::<usize>());
+    let kept: Vec<usize> = (0..balls.len())
+        .filter(|&k| {
+            let (x, r) = balls[k];
+            (0..3).all(|a| factors[a] >= 1.0 || x[a] + r <= new_hi[a])
+        })
+        .collect();
+    if kept.is_empty() {
+        return Err("tile factors crop away every ball".to_string());
+    }
+    let n = kept.len() * copies.iter().product::<usize>();
+    let mut t = Tiled {
+        balls: Vec::with_capacity(n),
+        source: Vec::with_capacity(n),
+        bounds: (lo, new_hi),
+    };
     for i in 0..copies[0] {
         for j in 0..copies[1] {
             for l in 0..copies[2] {
                 let shift = DVec3::new(i as f64, j as f64, l as f64) * period;
-                out.extend(
-                    balls
-                        .iter()
-                        .filter(|&&(x, r)| !cropped(x, r))
-                        .map(|&(x, r)| (x + shift, r)),
-                );
+                for &k in &kept {
+                    t.balls.push((balls[k].0 + shift, balls[k].1));
+                    t.source.push(k);
+                }
             }
         }
     }
-    if out.is_empty() {
-        return Err("tile factors crop away every ball".to_string());
-    }
-    Ok((out, (new_lo, new_hi)))
+    Ok(t)
 }
 
 /// The box the balls of a packing fill (sphere extents).
@@ -343,23 +358,16 @@ fn tile_liggghts(data: &str, input: &str, f: [f64; 3]) -> Result<(String, String
         atoms.push((DVec3::new(t[4], t[5], t[6]), 0.5 * t[2]));
         extra.push((t[1], t[3]));
     }
-    // Keep each tiled ball's type and density: tile_packing keeps the input order per copy.
-    let (tiled, (_, new_hi)) = tile_packing(&atoms, (lo, hi), f).map_err(DemError::Format)?;
-    let mut kept = Vec::with_capacity(atoms.len());
-    let cropped = |x: DVec3, r: f64| (0..3).any(|k| f[k] < 1.0 && x[k] + r > new_hi[k]);
-    for (k, &(x, r)) in atoms.iter().enumerate() {
-        if !cropped(x, r) {
-            kept.push(k);
-        }
-    }
+    let t = tile_packing(&atoms, (lo, hi), f).map_err(DemError::Format)?;
+    let new_hi = t.bounds.1;
     let mut out =
         format!(
         "DEM benchmark dense packing, tiled {} x {} x {} (SI units)\n\n{} atoms\n2 atom types\n\n\
          {:e} {:e} xlo xhi\n{:e} {:e} ylo yhi\n{:e} {:e} zlo zhi\n\nAtoms\n\n",
-        f[0], f[1], f[2], tiled.len(), lo.x, new_hi.x, lo.y, new_hi.y, lo.z, new_hi.z
+        f[0], f[1], f[2], t.balls.len(), lo.x, new_hi.x, lo.y, new_hi.y, lo.z, new_hi.z
     );
-    for (i, &(x, r)) in tiled.iter().enumerate() {
-        let (ty, rho) = extra[kept[i % kept.len()]];
+    for (i, (&(x, r), &k)) in t.balls.iter().zip(&t.source).enumerate() {
+        let (ty, rho) = extra[k];
         out.push_str(&format!(
             "{} {} {:e} {} {:e} {:e} {:e}\n",
             i + 1,
@@ -506,7 +514,12 @@ mod tests {
             (DVec3::new(0.8, 0.5, 0.5), 0.3),
         ];
         let b = (DVec3::ZERO, DVec3::ONE);
-        let (t, (lo, hi)) = tile_packing(&balls, b, [3.0, 1.0, 2.0]).unwrap();
+        let Tiled {
+            balls: t,
+            source,
+            bounds: (lo, hi),
+        } = tile_packing(&balls, b, [3.0, 1.0, 2.0]).unwrap();
+        assert_eq!(source, [0, 1].repeat(6));
         assert_eq!(t.len(), 12);
         // extent along x: −0.1 … 1.1, period 1.2; along z: 0 … 1, period 1.
         assert_eq!(lo, DVec3::ZERO);
@@ -514,7 +527,8 @@ mod tests {
         assert!(t
             .iter()
             .any(|&(x, _)| (x - DVec3::new(0.8 + 2.4, 0.5, 1.5)).length() < 1e-12));
-        let (c, (_, hi)) = tile_packing(&balls, b, [0.9, 1.0, 1.0]).unwrap();
+        let c = tile_packing(&balls, b, [0.9, 1.0, 1.0]).unwrap();
+        let (c, hi) = (c.balls, c.bounds.1);
         assert_eq!(c, vec![balls[0]]);
         assert!((hi.x - 0.9).abs() < 1e-12);
         for bad in [
@@ -546,7 +560,8 @@ mod tests {
             (DVec3::new(0.8, 0.5, 0.5), 0.3),
         ];
         let f = [3.0, 0.9, 1.0];
-        let (t, (_, hi)) = tile_packing(&balls, (DVec3::ZERO, DVec3::ONE), f).unwrap();
+        let tiled = tile_packing(&balls, (DVec3::ZERO, DVec3::ONE), f).unwrap();
+        let (t, hi) = (tiled.balls, tiled.bounds.1);
         let (d, inp) = tile_liggghts(data, input, f).unwrap();
         assert!(d.contains(&format!("{} atoms", t.len())));
         let atoms: Vec<Vec<f64>> = d

@@ -83,18 +83,24 @@ pub struct BenchArgs {
     split_stages: bool,
 }
 
-fn parse_box(s: &str) -> anyhow::Result<(DVec3, DVec3)> {
+/// `n` comma-separated numbers given to `flag` (whose value is spelled `names`).
+fn parse_numbers(s: &str, n: usize, flag: &str, names: &str) -> anyhow::Result<Vec<f64>> {
     let v: Vec<f64> = s
         .split(',')
         .map(|t| t.trim().parse::<f64>())
         .collect::<Result<_, _>>()
-        .with_context(|| format!("--box must be six comma-separated numbers, got {s:?}"))?;
-    if v.len() != 6 {
+        .with_context(|| format!("{flag} must be {n} comma-separated numbers, got {s:?}"))?;
+    if v.len() != n {
         bail!(
-            "--box must be six comma-separated numbers X0,Y0,Z0,X1,Y1,Z1, got {}",
+            "{flag} must be {n} comma-separated numbers {names}, got {}",
             v.len()
         );
     }
+    Ok(v)
+}
+
+fn parse_box(s: &str) -> anyhow::Result<(DVec3, DVec3)> {
+    let v = parse_numbers(s, 6, "--box", "X0,Y0,Z0,X1,Y1,Z1")?;
     let (lo, hi) = (DVec3::new(v[0], v[1], v[2]), DVec3::new(v[3], v[4], v[5]));
     if !(hi.x > lo.x && hi.y > lo.y && hi.z > lo.z) {
         bail!("--box upper corner must exceed the lower corner on every axis, got {s:?}");
@@ -120,22 +126,15 @@ pub fn run(a: BenchArgs) -> anyhow::Result<()> {
     let mut packing = a.packing.as_deref().map(read_packing).transpose()?;
     let mut tile = None;
     if let Some(t) = a.tile.as_deref() {
-        let v: Vec<f64> = t
-            .split(',')
-            .map(|x| x.trim().parse::<f64>())
-            .collect::<Result<_, _>>()
-            .with_context(|| format!("--tile must be three comma-separated numbers, got {t:?}"))?;
-        if v.len() != 3 {
-            bail!("--tile must be three numbers FX,FY,FZ, got {}", v.len());
-        }
+        let v = parse_numbers(t, 3, "--tile", "FX,FY,FZ")?;
         let Some(balls) = packing.as_deref() else {
             bail!("--tile needs a --packing file to scale");
         };
         let b = bounds.unwrap_or_else(|| sanding::bench::bounding_box(balls));
-        let (tiled, nb) = sanding::bench::tile_packing(balls, b, [v[0], v[1], v[2]])
+        let tiled = sanding::bench::tile_packing(balls, b, [v[0], v[1], v[2]])
             .map_err(|e| anyhow::anyhow!("--tile: {e}"))?;
-        packing = Some(tiled);
-        bounds = Some(nb);
+        packing = Some(tiled.balls);
+        bounds = Some(tiled.bounds);
         tile = Some([v[0], v[1], v[2]]);
     }
     let model = match (a.model, packing.is_some()) {

@@ -90,6 +90,9 @@ impl Bond {
     /// Incremental update over one step (spec §2.2), then the strength check (spec §2.3).
     /// Returns the force on B and the bond moment on B; both are zero once the bond breaks,
     /// in which case `state` becomes [`BROKE_TENSION`] or [`BROKE_SHEAR`].
+    ///
+    /// The time step runs the vectorised copy of this law, `kernel::bond_blocks`, which a
+    /// unit test holds bit for bit to this one: a change here must be made there too.
     #[inline(always)]
     pub fn update(&mut self, g: &PairGeometry, dt: f64) -> (DVec3, DVec3) {
         let pi = std::f64::consts::PI;

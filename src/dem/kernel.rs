@@ -46,6 +46,42 @@ fn series(a: f64, b: f64) -> f64 {
     }
 }
 
+/// A 3-vector of one lane.
+type T3 = (f64, f64, f64);
+
+/// `a × b`, in the operation order of glam's `DVec3::cross`.
+#[inline(always)]
+fn cross(a: T3, b: T3) -> T3 {
+    (
+        a.1 * b.2 - b.1 * a.2,
+        a.2 * b.0 - b.2 * a.0,
+        a.0 * b.1 - b.0 * a.1,
+    )
+}
+
+/// `rotate_into_plane` of [`super::contact`] on one lane, same operations in the same order.
+#[inline(always)]
+fn rotate(vx: f64, vy: f64, vz: f64, nx: f64, ny: f64, nz: f64) -> (f64, f64, f64) {
+    let d = vx * nx + vy * ny + vz * nz;
+    let (px, py, pz) = (vx - nx * d, vy - ny * d, vz - nz * d);
+    let lp2 = px * px + py * py + pz * pz;
+    let k = ((vx * vx + vy * vy + vz * vz) / lp2).sqrt();
+    if lp2 > 0.0 {
+        (px * k, py * k, pz * k)
+    } else {
+        (px, py, pz)
+    }
+}
+
+/// Stores `v` in lane `l` of `dst`, or zero when `keep` is false.
+#[inline(always)]
+fn put(dst: &mut [V; 3], l: usize, v: T3, keep: bool) {
+    let z = |x: f64| if keep { x } else { 0.0 };
+    dst[0][l] = z(v.0);
+    dst[1][l] = z(v.1);
+    dst[2][l] = z(v.2);
+}
+
 /// The pair geometry of one lane: [`super::contact::pair_geometry`] with the same operations
 /// in the same order, on scalars (so that the lane loops that call it vectorise).
 struct LaneGeometry {
@@ -64,8 +100,17 @@ struct LaneGeometry {
     dw: (f64, f64, f64),
 }
 
+/// The number of balls, after checking that every array [`lane_geometry`] reads has that
+/// length (so an index below it is in bounds for all of them).
+#[inline(always)]
+fn geometry_len(p: &Particles) -> usize {
+    let n = p.len();
+    assert!(p.pos.len() == n && p.vel.len() == n && p.omega.len() == n && p.radius.len() == n);
+    n
+}
+
 /// # Safety
-/// `a` and `b` are below `p.len()`.
+/// `a` and `b` are below [`geometry_len`]`(p)`.
 #[inline(always)]
 unsafe fn lane_geometry(p: &Particles, a: usize, b: usize) -> LaneGeometry {
     let (pa, pb) = (&*p.pos.as_ptr().add(a), &*p.pos.as_ptr().add(b));
@@ -90,15 +135,12 @@ unsafe fn lane_geometry(p: &Particles, a: usize, b: usize) -> LaneGeometry {
     let pz = za + nz * arm;
     let (cbx, cby, cbz) = (px - xb, py - yb, pz - zb);
     let (cax, cay, caz) = (px - xa, py - ya, pz - za);
-    let (wax, way, waz) = (wa.x, wa.y, wa.z);
-    let (wbx, wby, wbz) = (wb.x, wb.y, wb.z);
+    let (wa, wb) = ((wa.x, wa.y, wa.z), (wb.x, wb.y, wb.z));
     // v = (vb + wb × cb) − (va + wa × ca)
-    let vbx = vb.x + (wby * cbz - cby * wbz);
-    let vby = vb.y + (wbz * cbx - cbz * wbx);
-    let vbz = vb.z + (wbx * cby - cbx * wby);
-    let vax = va.x + (way * caz - cay * waz);
-    let vay = va.y + (waz * cax - caz * wax);
-    let vaz = va.z + (wax * cay - cax * way);
+    let wcb = cross(wb, (cbx, cby, cbz));
+    let wca = cross(wa, (cax, cay, caz));
+    let (vbx, vby, vbz) = (vb.x + wcb.0, vb.y + wcb.1, vb.z + wcb.2);
+    let (vax, vay, vaz) = (va.x + wca.0, va.y + wca.1, va.z + wca.2);
     let (vx, vy, vz) = (vbx - vax, vby - vay, vbz - vaz);
     let vn = vx * nx + vy * ny + vz * nz;
     LaneGeometry {
@@ -111,7 +153,7 @@ unsafe fn lane_geometry(p: &Particles, a: usize, b: usize) -> LaneGeometry {
         cb: (cbx, cby, cbz),
         vn,
         vs: (vx - nx * vn, vy - ny * vn, vz - nz * vn),
-        dw: (wbx - wax, wby - way, wbz - waz),
+        dw: (wb.0 - wa.0, wb.1 - wa.1, wb.2 - wa.2),
     }
 }
 
@@ -140,8 +182,6 @@ unsafe fn lanes(
         let g = lane_geometry(p, a, b);
         let touch = !(g.dist2 >= g.rsum * g.rsum || g.dist2 == 0.0);
         let (nx, ny, nz) = g.n;
-        let (cax, cay, caz) = g.ca;
-        let (cbx, cby, cbz) = g.cb;
         let (vsx, vsy, vsz) = g.vs;
         let overlap = g.overlap;
         let kn = series(*knp.add(a), *knp.add(b));
@@ -150,16 +190,7 @@ unsafe fn lanes(
         let fn_el = kn * overlap;
         // rotate the stored shear force into the current contact plane
         let q = &*qs.add(kk[l]);
-        let (fx0, fy0, fz0) = (q.fs.x, q.fs.y, q.fs.z);
-        let fd = fx0 * nx + fy0 * ny + fz0 * nz;
-        let (ppx, ppy, ppz) = (fx0 - nx * fd, fy0 - ny * fd, fz0 - nz * fd);
-        let lp2 = ppx * ppx + ppy * ppy + ppz * ppz;
-        let fs2 = fx0 * fx0 + fy0 * fy0 + fz0 * fz0;
-        let k = (fs2 / lp2).sqrt();
-        let rot = lp2 > 0.0;
-        let rx = if rot { ppx * k } else { ppx };
-        let ry = if rot { ppy * k } else { ppy };
-        let rz = if rot { ppz * k } else { ppz };
+        let (rx, ry, rz) = rotate(q.fs.x, q.fs.y, q.fs.z, nx, ny, nz);
         let kdt = ks * dt;
         let sx = rx - vsx * kdt;
         let sy = ry - vsy * kdt;
@@ -174,27 +205,11 @@ unsafe fn lanes(
         let fx = nx * fn_el + sx;
         let fy = ny * fn_el + sy;
         let fz = nz * fn_el + sz;
-        let (mx, my, mz) = (-fx, -fy, -fz);
         // ta = ca × (−f), tb = cb × f
-        let tax = cay * mz - my * caz;
-        let tay = caz * mx - mz * cax;
-        let taz = cax * my - mx * cay;
-        let tbx = cby * fz - fy * cbz;
-        let tby = cbz * fx - fz * cbx;
-        let tbz = cbx * fy - fx * cby;
-        let z = |v: f64| if touch { v } else { 0.0 };
-        o.fs[0][l] = z(sx);
-        o.fs[1][l] = z(sy);
-        o.fs[2][l] = z(sz);
-        o.f[0][l] = z(fx);
-        o.f[1][l] = z(fy);
-        o.f[2][l] = z(fz);
-        o.ta[0][l] = z(tax);
-        o.ta[1][l] = z(tay);
-        o.ta[2][l] = z(taz);
-        o.tb[0][l] = z(tbx);
-        o.tb[1][l] = z(tby);
-        o.tb[2][l] = z(tbz);
+        put(&mut o.fs, l, (sx, sy, sz), touch);
+        put(&mut o.f, l, (fx, fy, fz), touch);
+        put(&mut o.ta, l, cross(g.ca, (-fx, -fy, -fz)), touch);
+        put(&mut o.tb, l, cross(g.cb, (fx, fy, fz)), touch);
         o.touch[l] = touch as u64;
     }
 }
@@ -211,16 +226,9 @@ fn get(v: &[V; 3], l: usize) -> DVec3 {
 /// pairs touch in a dense packing, and the screening pass costs more than it saves.)
 #[inline(always)]
 fn blocks(p: &Particles, pairs: &mut [Pair], out: &mut [PairOut], dt: f64) -> usize {
-    let n = p.len();
+    let n = geometry_len(p);
     assert!(
-        p.pos.len() == n
-            && p.vel.len() == n
-            && p.omega.len() == n
-            && p.radius.len() == n
-            && p.kn.len() == n
-            && p.ks.len() == n
-            && p.friction.len() == n
-            && pairs.len() == out.len()
+        p.kn.len() == n && p.ks.len() == n && p.friction.len() == n && pairs.len() == out.len()
     );
     const ID: [usize; LANES] = {
         let mut a = [0; LANES];
@@ -320,20 +328,6 @@ struct BondOutLanes {
     state: [u8; LANES],
 }
 
-/// `rotate_into_plane` of [`super::contact`] on one lane, same operations in the same order.
-#[inline(always)]
-fn rotate(vx: f64, vy: f64, vz: f64, nx: f64, ny: f64, nz: f64) -> (f64, f64, f64) {
-    let d = vx * nx + vy * ny + vz * nz;
-    let (px, py, pz) = (vx - nx * d, vy - ny * d, vz - nz * d);
-    let lp2 = px * px + py * py + pz * pz;
-    let k = ((vx * vx + vy * vy + vz * vz) / lp2).sqrt();
-    if lp2 > 0.0 {
-        (px * k, py * k, pz * k)
-    } else {
-        (px, py, pz)
-    }
-}
-
 /// The branch-free lane loop of the parallel bond: [`super::contact::pair_geometry`], then
 /// [`super::bond::Bond::update`] and the moments of `bond_pair` in `sim.rs`, the same
 /// operations in the same order. Lanes of bonds that are not intact or whose centres
@@ -358,8 +352,6 @@ unsafe fn bond_lanes(
         let g = lane_geometry(p, a, b);
         let live = q.state == INTACT && g.dist != 0.0;
         let (nx, ny, nz) = g.n;
-        let (cax, cay, caz) = g.ca;
-        let (cbx, cby, cbz) = g.cb;
         let (vsx, vsy, vsz) = g.vs;
         let (dwx, dwy, dwz) = g.dw;
         let vn = g.vn;
@@ -401,34 +393,16 @@ unsafe fn bond_lanes(
         let fy = ny * fn_ + fsy;
         let fz = nz * fn_ + fsz;
         let (mx, my, mz) = (mtx + mbx, mty + mby, mtz + mbz);
-        let (gx, gy, gz) = (-fx, -fy, -fz);
-        let tax = (cay * gz - gy * caz) - mx;
-        let tay = (caz * gx - gz * cax) - my;
-        let taz = (cax * gy - gx * cay) - mz;
-        let tbx = (cby * fz - fy * cbz) + mx;
-        let tby = (cbz * fx - fz * cbx) + my;
-        let tbz = (cbx * fy - fx * cby) + mz;
+        let ta = cross(g.ca, (-fx, -fy, -fz));
+        let tb = cross(g.cb, (fx, fy, fz));
         let carry = live && state == INTACT;
-        let z = |v: f64| if carry { v } else { 0.0 };
         o.fn_[l] = fn_;
-        o.fs[0][l] = fsx;
-        o.fs[1][l] = fsy;
-        o.fs[2][l] = fsz;
-        o.mt[0][l] = mtx;
-        o.mt[1][l] = mty;
-        o.mt[2][l] = mtz;
-        o.mb[0][l] = mbx;
-        o.mb[1][l] = mby;
-        o.mb[2][l] = mbz;
-        o.f[0][l] = z(fx);
-        o.f[1][l] = z(fy);
-        o.f[2][l] = z(fz);
-        o.ta[0][l] = z(tax);
-        o.ta[1][l] = z(tay);
-        o.ta[2][l] = z(taz);
-        o.tb[0][l] = z(tbx);
-        o.tb[1][l] = z(tby);
-        o.tb[2][l] = z(tbz);
+        put(&mut o.fs, l, (fsx, fsy, fsz), true);
+        put(&mut o.mt, l, (mtx, mty, mtz), true);
+        put(&mut o.mb, l, (mbx, mby, mbz), true);
+        put(&mut o.f, l, (fx, fy, fz), carry);
+        put(&mut o.ta, l, (ta.0 - mx, ta.1 - my, ta.2 - mz), carry);
+        put(&mut o.tb, l, (tb.0 + mx, tb.1 + my, tb.2 + mz), carry);
         o.live[l] = live;
         o.state[l] = state;
     }
@@ -438,14 +412,8 @@ unsafe fn bond_lanes(
 /// whose results are dropped). Returns how many broke.
 #[inline(always)]
 fn bond_blocks_impl(p: &Particles, bonds: &mut [Bond], out: &mut [PairOut], dt: f64) -> usize {
-    let n = p.len();
-    assert!(
-        p.pos.len() == n
-            && p.vel.len() == n
-            && p.omega.len() == n
-            && p.radius.len() == n
-            && bonds.len() == out.len()
-    );
+    let n = geometry_len(p);
+    assert!(bonds.len() == out.len());
     let mut ia = [0usize; LANES];
     let mut ib = [0usize; LANES];
     let mut kk = [0usize; LANES];

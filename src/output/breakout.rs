@@ -174,15 +174,17 @@ pub fn failed_zone_depth_mm(breaks: &[BreakPoint], hole: &HoleFrame) -> Vec<f64>
         .iter_mut()
         .map(|r| {
             r.sort_by(f64::total_cmp);
+            // The sorted radii are attached while each is within `gap` of the one before
+            // (the first, of the wall).
             let mut edge = hole.hole_radius;
-            let attached = r
-                .iter()
-                .take_while(|&&x| {
-                    let near = x - edge <= gap;
-                    edge = edge.max(x);
-                    near
-                })
-                .count();
+            let mut attached = 0;
+            for &x in r.iter() {
+                if x - edge > gap {
+                    break;
+                }
+                edge = x;
+                attached += 1;
+            }
             percentile(&mut r[..attached], 0.9)
                 .map_or(0.0, |p| ((p - hole.hole_radius) / MM).max(0.0))
         })

@@ -775,14 +775,11 @@ pub fn depth_gap_mm(scn: &Scenario) -> f64 {
     2.0 * (scn.specimen.r_min_mm + scn.specimen.r_max_mm)
 }
 
-/// The hole as the metrics see it.
-fn hole_frame(spec: &Specimen, scn: &Scenario) -> HoleFrame {
-    HoleFrame::new(
-        spec.axis.to_array(),
-        spec.hole_radius.unwrap_or(0.0),
-        sigma_h_max_azimuth_deg(scn),
-    )
-    .with_depth_gap_mm(depth_gap_mm(scn))
+/// The hole as the metrics see it: axis `center` and radius (m) with the scenario's σ_H
+/// direction and depth gap.
+fn hole_frame(scn: &Scenario, center: DVec2, hole_radius: f64) -> HoleFrame {
+    HoleFrame::new(center.to_array(), hole_radius, sigma_h_max_azimuth_deg(scn))
+        .with_depth_gap_mm(depth_gap_mm(scn))
 }
 
 fn breakout_metrics(
@@ -822,7 +819,7 @@ fn breakout_metrics(
         })
         .unwrap_or_default();
     compute(&MetricsInput {
-        hole: hole_frame(spec, scn),
+        hole: hole_frame(scn, spec.axis, spec.hole_radius.unwrap_or(0.0)),
         breaks: &breaks,
         balls: &balls,
         ring,
@@ -1005,12 +1002,7 @@ fn hole_axis(scn: &Scenario) -> DVec2 {
 
 /// The hole frame of a run folder's scenario, for metrics and figures re-made from files.
 fn file_hole_frame(scn: &Scenario) -> HoleFrame {
-    HoleFrame::new(
-        hole_axis(scn).to_array(),
-        scn.loading.hole_radius_mm * 1e-3,
-        sigma_h_max_azimuth_deg(scn),
-    )
-    .with_depth_gap_mm(depth_gap_mm(scn))
+    hole_frame(scn, hole_axis(scn), scn.loading.hole_radius_mm * 1e-3)
 }
 
 /// The tension and shear breaks of a run folder's `breaks.csv` since drilling began
