@@ -10,6 +10,7 @@
 
 use std::path::{Path, PathBuf};
 
+use sanding::reproduce::agreement::{FACTOR, V_CLEAR, V_NEAR};
 use sanding::reproduce::{
     pooled_v_shape, reproduce, risnes_thickness, table2_strength, ReproduceOptions, TABLE1_STRENGTH,
 };
@@ -78,7 +79,8 @@ fn quick_more_sand_at_higher_p0() {
 
 /// Fig. 14, 16: broken bonds concentrate along σh at 60/30 MPa and not at 60/60. The V-shape
 /// ratio (cracks in the σh quadrants + 1)/(cracks in the σ_H quadrants + 1) is pooled over
-/// the two quick seeds. Margins: ≥ 1.8 anisotropic, within [0.67, 1.5] isotropic.
+/// the two quick seeds. Margins (the report's, `agreement::V_CLEAR` and `V_NEAR`): ≥ 1.8
+/// anisotropic, within [0.67, 1.5] isotropic.
 #[test]
 fn quick_v_shape_along_sigma_h_only_when_anisotropic() {
     let out = tmp("shape");
@@ -91,8 +93,11 @@ fn quick_v_shape_along_sigma_h_only_when_anisotropic() {
         ha + bha >= 100 && hi + bhi >= 100,
         "too few cracks to judge a shape"
     );
-    assert!(aniso >= 1.8, "60/30 MPa V-shape ratio {aniso}");
-    assert!((0.67..=1.5).contains(&iso), "60/60 MPa V-shape ratio {iso}");
+    assert!(aniso >= V_CLEAR, "60/30 MPa V-shape ratio {aniso}");
+    assert!(
+        (V_NEAR.0..=V_NEAR.1).contains(&iso),
+        "60/60 MPa V-shape ratio {iso}"
+    );
     assert!(aniso > 1.5 * iso);
     let _ = std::fs::remove_dir_all(&out);
 }
@@ -116,7 +121,10 @@ fn quick_twc_plastic_width_within_factor_two_of_risnes() {
         "DEM plastic width {dem:.3} mm; Risnes {own:.3} mm (DEM material), {t1:.3} mm (Table 1)"
     );
     let r = dem / own;
-    assert!((0.5..=2.0).contains(&r), "DEM/Risnes(DEM material) = {r}");
+    assert!(
+        (1.0 / FACTOR..=FACTOR).contains(&r),
+        "DEM/Risnes(DEM material) = {r}"
+    );
     let r1 = dem / t1;
     assert!(r1 > 1.0 && r1 < 2.1, "DEM/Risnes(Table 1) = {r1}");
     let _ = std::fs::remove_dir_all(&out);

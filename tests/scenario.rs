@@ -272,6 +272,20 @@ print("vtk ok")
     assert!(!sanding::scenario::run::reanalyse(&scn, &dir).unwrap());
     assert_eq!(read(&dir, "summary.json"), summary);
     assert_eq!(read(&dir, "breakout.csv"), breakout);
+    // The cracks before the flow (split off breaks.csv by time at the flow's start) and the
+    // engine's count of those during the flow add up to all since drilling.
+    let dry = sanding::scenario::run::preflow_metrics(&scn, &dir).unwrap();
+    let in_flow =
+        v["bonds_broken_tension"].as_u64().unwrap() + v["bonds_broken_shear"].as_u64().unwrap();
+    println!(
+        "cracks before the flow {}, during it {in_flow}",
+        dry.n_breaks
+    );
+    assert!(dry.n_breaks > 0 && in_flow > 0, "both phases break bonds");
+    assert_eq!(
+        dry.n_breaks as u64 + in_flow,
+        v["n_breaks"].as_u64().unwrap()
+    );
     let stale = summary.replace(
         "\"failed_zone_depth_max_mm\": ",
         "\"failed_zone_depth_max_mm\": 1",

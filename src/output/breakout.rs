@@ -174,15 +174,16 @@ pub fn failed_zone_depth_mm(breaks: &[BreakPoint], hole: &HoleFrame) -> Vec<f64>
         .iter_mut()
         .map(|r| {
             r.sort_by(f64::total_cmp);
-            // The sorted radii are attached while each is within `gap` of the one before
-            // (the first, of the wall).
+            // The sorted radii are attached while each is within `gap` of the farthest
+            // attached one so far, or of the wall (cracks between balls that straddle the
+            // wall lie a little inside it).
             let mut edge = hole.hole_radius;
             let mut attached = 0;
             for &x in r.iter() {
                 if x - edge > gap {
                     break;
                 }
-                edge = x;
+                edge = edge.max(x);
                 attached += 1;
             }
             percentile(&mut r[..attached], 0.9)

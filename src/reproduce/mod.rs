@@ -9,6 +9,8 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+pub mod agreement;
+
 use crate::analytical::{KirschInput, OuterStress, RisnesInput};
 use crate::scenario::presets::preset;
 use crate::scenario::run::{resume, run, RunError, RunOptions};
@@ -371,10 +373,10 @@ fn p0_series_line(runs: &[(String, PathBuf)]) -> Option<String> {
     ))
 }
 
-/// Fig. 18: the produced mass during each stress level of a step-rate schedule (load steps
-/// with the same σ'H/σ'h summed, in schedule order), from `series.csv`, so that where sanding
-/// takes off can be read against the paper's onset at σ' = 30 MPa. The first grain's load
-/// step is given too; it is usually drilling debris in the first step.
+/// Fig. 18: the produced mass during each stress level of a step-rate schedule, and within
+/// it during each P0 step, from `series.csv` (the mass at a step's last record less the
+/// mass at the step before's), so that where sanding takes off can be read against the
+/// paper's onset at σ' = 30 MPa. The first grain's load step is given too.
 fn onset_line(s: &Scenario, dir: &Path) -> Option<String> {
     let v = summary(dir)?;
     #[derive(serde::Deserialize)]
@@ -384,46 +386,55 @@ fn onset_line(s: &Scenario, dir: &Path) -> Option<String> {
     }
     let rows: Vec<Row> = crate::output::table::read_csv(&dir.join("series.csv")).ok()?;
     let mut at_end = vec![None; s.schedule.len()];
+    let mut per_step = vec![0usize; s.schedule.len()];
     for r in &rows {
         if let Some(x) = at_end.get_mut(r.load_step) {
             *x = Some(r.produced_mass_g);
+            per_step[r.load_step] += 1;
         }
     }
-    let mut levels: Vec<(String, f64)> = Vec::new();
+    /// (σ'H/σ'h label, level mass g, [(P0 MPa, step mass g)]).
+    type Level = (String, f64, Vec<(f64, f64)>);
+    let mut levels: Vec<Level> = Vec::new();
     let mut prev = 0.0;
     for (k, st) in s.schedule.iter().enumerate() {
         let Some(m) = at_end[k] else { break };
         let f = |x: Option<f64>| x.map_or("—".to_string(), |x| format!("{x}"));
         let key = format!("{}/{}", f(st.sigma_h_max_mpa), f(st.sigma_h_min_mpa));
         match levels.last_mut() {
-            Some(l) if l.0 == key => l.1 += m - prev,
-            _ => levels.push((key, m - prev)),
+            Some(l) if l.0 == key => {
+                l.1 += m - prev;
+                l.2.push((st.p0_mpa, m - prev));
+            }
+            _ => levels.push((key, m - prev, vec![(st.p0_mpa, m - prev)])),
         }
         prev = m;
     }
     let first = v["onset_load_step"]
         .as_u64()
         .map_or("none".to_string(), |k| format!("load step {k}"));
-    let mut per_step = vec![0usize; s.schedule.len()];
-    for r in &rows {
-        if let Some(x) = per_step.get_mut(r.load_step) {
-            *x += 1;
-        }
-    }
     let done: Vec<usize> = per_step.into_iter().filter(|&n| n > 0).collect();
     let (lo, hi) = (
         done.iter().min().copied().unwrap_or(0),
         done.iter().max().copied().unwrap_or(0),
     );
     Some(format!(
-        "Produced mass per stress level σ'H/σ'h MPa (paper: onset at σ' = 30 MPa, massive at the last): {}. \
-         First produced grain: {first} of {}. Coupling iterations per load step: {} (a load step \
-         ends when steady, {} consecutive iterations within tolerance, or at its time limit).",
+        "Produced mass per stress level σ'H/σ'h MPa, and in it per P0 step (MPa: g) (paper: onset \
+         at σ' = 30 MPa, massive at the last): {}. First produced grain: {first} of {}. Coupling \
+         iterations per load step: {} (a load step ends when steady, {} consecutive iterations \
+         within tolerance, or at its time limit).",
         levels
             .iter()
-            .map(|(k, m)| format!("{k}: {m:.3} g"))
+            .map(|(k, m, steps)| format!(
+                "{k}: {m:.3} g ({})",
+                steps
+                    .iter()
+                    .map(|(p, x)| format!("{p}: {x:.3}"))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ))
             .collect::<Vec<_>>()
-            .join(", "),
+            .join("; "),
         s.schedule.len(),
         if lo == hi {
             format!("{lo}")
@@ -442,7 +453,6 @@ fn sweep_curves(runs: &[(String, PathBuf)]) -> Vec<(String, Vec<(f64, f64)>)> {
     struct Row {
         time_s: f64,
         produced_mass_g: f64,
-        dt_s: f64,
     }
     let mut out = Vec::new();
     for (label, d) in runs {
@@ -452,12 +462,14 @@ fn sweep_curves(runs: &[(String, PathBuf)]) -> Vec<(String, Vec<(f64, f64)>)> {
         let Ok(rows) = crate::output::table::read_csv::<Row>(&d.join("series.csv")) else {
             continue;
         };
-        let Some(first) = rows.first() else { continue };
-        let n = std::fs::read_to_string(d.join("scenario.toml"))
+        // Each run's own scenario: the swept value may be the steps per iteration.
+        let Some(t0) = std::fs::read_to_string(d.join("scenario.toml"))
             .ok()
             .and_then(|t| Scenario::from_toml(&t).ok())
-            .map_or(0, |s| s.flow.dem_steps_per_iteration);
-        let t0 = first.time_s - n as f64 * first.dt_s;
+            .and_then(|s| crate::scenario::run::flow_start_time_s(&s, d))
+        else {
+            continue;
+        };
         let pts = rows
             .iter()
             .map(|r| (r.time_s - t0, r.produced_mass_g))
@@ -536,21 +548,7 @@ fn sensitivity_line(key: &str, runs: &[(String, PathBuf)]) -> Option<String> {
         .filter_map(|c| c.1.last().map(|p| p.0))
         .reduce(f64::min)
     {
-        let at = |pts: &[(f64, f64)]| {
-            let mut prev = (0.0, 0.0);
-            for &p in pts {
-                if p.0 >= t {
-                    let f = if p.0 > prev.0 {
-                        (t - prev.0) / (p.0 - prev.0)
-                    } else {
-                        1.0
-                    };
-                    return prev.1 + f * (p.1 - prev.1);
-                }
-                prev = p;
-            }
-            prev.1
-        };
+        let at = |pts: &[(f64, f64)]| value_at(pts, t);
         let _ = write!(
             line,
             " At the common flow time {t:.5} s (the shortest run's end; linear between records): {}.",
@@ -603,12 +601,50 @@ fn sensitivity_line(key: &str, runs: &[(String, PathBuf)]) -> Option<String> {
     Some(line)
 }
 
+/// The value at `t` of a curve of (time, value) points in increasing time that starts from
+/// (0, 0): linear between points, the last value after the last point.
+fn value_at(pts: &[(f64, f64)], t: f64) -> f64 {
+    let mut prev = (0.0, 0.0);
+    for &p in pts {
+        if p.0 >= t {
+            let f = if p.0 > prev.0 {
+                (t - prev.0) / (p.0 - prev.0)
+            } else {
+                1.0
+            };
+            return prev.1 + f * (p.1 - prev.1);
+        }
+        prev = p;
+    }
+    prev.1
+}
+
+/// (fraction run, the paper's flow time per run s) of a case folder run with `--fraction`.
+fn fraction(dir: &Path) -> Option<(f64, f64)> {
+    let f: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("fraction.json")).ok()?).ok()?;
+    Some((f["fraction"].as_f64()?, f["full_time_s"].as_f64()?))
+}
+
+/// A case's scenario (its `scenario.toml` under `out`) and its run folders: one, or one per
+/// value of its sweep, labelled `key=value`.
+fn case_runs(out: &Path, name: &str) -> Option<(Scenario, Vec<(String, PathBuf)>)> {
+    let dir = out.join(name);
+    let s = Scenario::from_toml(&std::fs::read_to_string(dir.join("scenario.toml")).ok()?).ok()?;
+    let runs = match s.expand() {
+        Ok(v) if s.sweep.is_some() => v
+            .into_iter()
+            .map(|(sub, _)| (sub.clone(), dir.join(sub)))
+            .collect(),
+        _ => vec![(String::new(), dir)],
+    };
+    Some((s, runs))
+}
+
 /// For a case run for a fraction of its physical time: the label and what the whole length
 /// would take at the flow phase's measured speed (steps per wall-clock second).
 fn fraction_line(dir: &Path, runs: &[(String, PathBuf)]) -> Option<String> {
-    let f: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("fraction.json")).ok()?).ok()?;
-    let (frac, full) = (f["fraction"].as_f64()?, f["full_time_s"].as_f64()?);
+    let (frac, full) = fraction(dir)?;
     let (mut wall, mut steps, mut dt) = (0.0, 0.0, 0.0);
     for (_, d) in runs {
         let v = summary(d)?;
@@ -665,6 +701,23 @@ pub fn table2_strength() -> (f64, f64) {
             .as_f64()
             .expect("fit.friction_angle_deg"),
     )
+}
+
+/// The unconfined compressive strength (MPa) of the rock Table 2's micro-properties make: the
+/// σ3 = 0 test of [`TABLE2_ENVELOPE`].
+pub fn table2_ucs() -> Option<f64> {
+    let v: serde_json::Value = serde_json::from_str(TABLE2_ENVELOPE).ok()?;
+    v["tests"]
+        .as_array()?
+        .iter()
+        .find(|t| t["confining_mpa"].as_f64() == Some(0.0))?["peak_stress_mpa"]
+        .as_f64()
+}
+
+/// Mohr–Coulomb unconfined strength 2c cos φ / (1 − sin φ) (MPa) of `(c MPa, φ °)`.
+pub fn mohr_coulomb_ucs((c, phi): (f64, f64)) -> f64 {
+    let p = phi.to_radians();
+    2.0 * c * p.cos() / (1.0 - p.sin())
 }
 
 /// Risnes plastic thickness (mm) for a TWC scenario, with both readings of the outer stress
@@ -728,6 +781,45 @@ fn kirsch_line(s: &Scenario) -> String {
     )
 }
 
+/// The dry state of a single-run case (or of each seed of the quick breakouts), from the
+/// cracks made before the flow began: what the paper's "dry plastic thickness" measures.
+/// Sweeps over flow parameters share their dry state with the case's first run, so only
+/// single runs and seed sweeps with flow and one load step get the line (a step-rate test
+/// starts its flow at its lowest stress).
+fn preflow_line(s: &Scenario, runs: &[(String, PathBuf)]) -> Option<String> {
+    let seeds = s.sweep.as_ref().is_none_or(|w| w.key == "run.seed");
+    if !seeds || !s.flow.enabled || s.schedule.len() > 1 || s.loading.hole_radius_mm <= 0.0 {
+        return None;
+    }
+    let parts: Vec<String> = runs
+        .iter()
+        .filter(|(_, d)| d.join("summary.json").exists())
+        .filter_map(|(label, d)| {
+            let m = crate::scenario::run::preflow_metrics(s, d).ok()?;
+            Some(format!(
+                "{}cracks {}, failed-zone depth {:.2} mm deepest, {:.2} mm mean over the sectors, \
+                 depth ratio h/H {:.2}, V-shape ratio {:.2}",
+                if label.is_empty() {
+                    String::new()
+                } else {
+                    format!("{label}: ")
+                },
+                m.n_breaks,
+                m.failed_zone_depth_max_mm,
+                m.failed_zone_depth_mean_mm,
+                m.depth_ratio_h_big_h,
+                m.v_shape_ratio
+            ))
+        })
+        .collect();
+    (!parts.is_empty()).then(|| {
+        format!(
+            "Before the flow (cracks of drilling and equilibrium, the paper's dry figures): {}.",
+            parts.join("; ")
+        )
+    })
+}
+
 /// Table 1's strength (c MPa, φ °), as Risnes is given it in the paper.
 pub const TABLE1_STRENGTH: (f64, f64) = (4.3, 46.5);
 
@@ -761,23 +853,17 @@ pub fn report_text(out: &Path, quick_mode: bool) -> String {
              whole length's run time is given under it. Cases marked _Not run_ have not been run at this size yet.\n"
         );
     }
+    r.push_str(&agreement::section(out));
     for (name, fig, claim) in CASES {
         let dir = out.join(name);
-        let _ = writeln!(r, "## {name} ({fig})\n\n**Paper:** {claim}\n");
+        let _ = writeln!(
+            r,
+            "<a id=\"{name}\"></a>\n\n## {name} ({fig})\n\n**Paper:** {claim}\n"
+        );
         let t = std::fs::read_to_string(dir.join("run_time_s.txt")).unwrap_or_default();
-        let Ok(text) = std::fs::read_to_string(dir.join("scenario.toml")) else {
+        let Some((s, runs)) = case_runs(out, name) else {
             let _ = writeln!(r, "_Not run._\n");
             continue;
-        };
-        let Ok(s) = Scenario::from_toml(&text) else {
-            continue;
-        };
-        let runs: Vec<(String, PathBuf)> = match s.expand() {
-            Ok(v) if s.sweep.is_some() => v
-                .into_iter()
-                .map(|(sub, _)| (sub.clone(), dir.join(sub)))
-                .collect(),
-            _ => vec![(String::new(), dir.clone())],
         };
         let _ = writeln!(r, "| run | produced g | pre-flow g | breaks T/S (flow) | cracks σh/σH quadrants (V ratio) | failed-zone depth max mm | depth ratio h/H | plastic width mm | onset s |");
         let _ = writeln!(r, "|---|---|---|---|---|---|---|---|---|");
@@ -809,6 +895,9 @@ pub fn report_text(out: &Path, quick_mode: bool) -> String {
                     let _ = writeln!(r, "| {label} | not finished | | | | | | | |");
                 }
             }
+        }
+        if let Some(line) = preflow_line(&s, &runs) {
+            let _ = writeln!(r, "\n{line}");
         }
         if s.specimen.shape == ShapeKind::Box && s.loading.hole_radius_mm > 0.0 {
             let _ = writeln!(r, "\n{}", kirsch_line(&s));

@@ -18,7 +18,9 @@ use crate::fsutil::write_atomic;
 use crate::measure::{
     cylindrical_components, FlowDomain, MeasureOptions, MeasureSet, MeasureSphere, ParticleView,
 };
-use crate::output::breakout::{compute, BreakoutRow, HoleFrame, MetricsInput, OnsetCriterion};
+use crate::output::breakout::{
+    compute, BreakoutMetrics, BreakoutRow, HoleFrame, MetricsInput, OnsetCriterion,
+};
 use crate::output::plot::{draw_all, RunFigures};
 use crate::output::vtk::VtkSeries;
 use crate::output::{BallsFrame, BondsFrame, BreakPoint, GridFrame, RingProfile, SeriesRow};
@@ -1087,17 +1089,7 @@ pub fn reanalyse(scn: &Scenario, dir: &Path) -> Result<bool, RunError> {
     let mut v: serde_json::Value = serde_json::from_str(&text)
         .map_err(|e| RunError::Refused(format!("{}: {e}", sp.display())))?;
     let breaks = read_breaks(dir)?;
-    let metrics = |upto: f64| {
-        let b: Vec<BreakPoint> = breaks.iter().filter(|b| b.time <= upto).cloned().collect();
-        compute(&MetricsInput {
-            hole: file_hole_frame(scn),
-            breaks: &b,
-            balls: &[],
-            ring: None,
-            series: &[],
-            onset: OnsetCriterion::default(),
-        })
-    };
+    let metrics = |upto: f64| break_metrics(scn, &breaks, upto);
     let mv = serde_json::to_value(metrics(f64::INFINITY)).expect("metrics serialise");
     let mut changed = false;
     if let (Some(o), Some(mo)) = (v.as_object_mut(), mv.as_object()) {
@@ -1149,6 +1141,55 @@ pub fn reanalyse(scn: &Scenario, dir: &Path) -> Result<bool, RunError> {
         }
     }
     Ok(changed)
+}
+
+/// The break-derived metrics of `breaks` (since drilling) up to simulated time `upto` (s).
+fn break_metrics(scn: &Scenario, breaks: &[BreakPoint], upto: f64) -> BreakoutMetrics {
+    let b: Vec<BreakPoint> = breaks.iter().filter(|b| b.time <= upto).cloned().collect();
+    compute(&MetricsInput {
+        hole: file_hole_frame(scn),
+        breaks: &b,
+        balls: &[],
+        ring: None,
+        series: &[],
+        onset: OnsetCriterion::default(),
+    })
+}
+
+/// Simulated time (s) at which the coupled flow of a run folder began: its first
+/// `series.csv` record (written at the end of the first iteration) less one iteration,
+/// `flow.dem_steps_per_iteration` × that record's Δt. `None` without a flow record (a dry
+/// run, or one stopped before its first iteration ended).
+pub fn flow_start_time_s(scn: &Scenario, dir: &Path) -> Option<f64> {
+    #[derive(Deserialize)]
+    struct Row {
+        time_s: f64,
+        dt_s: f64,
+    }
+    let rows: Vec<Row> = crate::output::table::read_csv(&dir.join("series.csv")).ok()?;
+    let first = rows.first()?;
+    Some(first.time_s - scn.flow.dem_steps_per_iteration as f64 * first.dt_s)
+}
+
+/// The break-derived metrics of a finished run folder before its flow began: the cracks of
+/// drilling and of the equilibrium cycles after it, which is what the paper's "dry" plastic
+/// thickness measures (§4.3: 3 mm isotropic, 8 mm anisotropic; spec §8.1 S4). The paper
+/// gives these dry figures and says the zone grows once flow starts; the end-of-run metrics of
+/// `summary.json` include that growth. A run without flow records counts every break since
+/// drilling. Ellipse, plastic width and onset are not made here (`None`).
+pub fn preflow_metrics(scn: &Scenario, dir: &Path) -> Result<BreakoutMetrics, RunError> {
+    // A break at the very instant the flow began belongs to the dry state.
+    metrics_upto(
+        scn,
+        dir,
+        flow_start_time_s(scn, dir).unwrap_or(f64::INFINITY),
+    )
+}
+
+/// The break-derived metrics of a run folder from the breaks since drilling up to simulated
+/// time `upto` (s), inclusive.
+pub fn metrics_upto(scn: &Scenario, dir: &Path, upto: f64) -> Result<BreakoutMetrics, RunError> {
+    Ok(break_metrics(scn, &read_breaks(dir)?, upto))
 }
 
 /// Draws every figure of a run folder from its written files (`sanding plot DIR`).

@@ -329,8 +329,16 @@ fn failed_zone_stops_at_the_first_wide_gap() {
     for k in 0..=8 {
         breaks.push(brk(RI + k as f64 * 2.5 * MM, 185.0, BreakMode::Tension));
     }
+    // Sector 27 (275°): a crack 1 mm inside the wall (between balls that straddle it), then
+    // cracks 2.5 and 5 mm out: the first is within the gap of the wall, not of the crack
+    // inside it, so all three are attached.
+    for x in [-1.0, 2.5, 5.0] {
+        breaks.push(brk(RI + x * MM, 275.0, BreakMode::Tension));
+    }
     let gap = hole(0.0).with_depth_gap_mm(3.0);
     let d = failed_zone_depth_mm(&breaks, &gap);
+    // 90th percentile of −1, 2.5, 5 mm: 4.5 mm.
+    assert!((d[27] - 4.5).abs() < 1e-9, "{}", d[27]);
     // 90th percentile of the 20 attached radii 0, 0.1, …, 1.9 mm: 1.71 mm.
     assert!((d[0] - 1.71).abs() < 1e-9, "{}", d[0]);
     assert_eq!(d[9], 0.0);
