@@ -696,14 +696,25 @@ impl Figure for GridMapFigure<'_> {
 /// A curve as (x, y) points.
 pub type Curve = Vec<(f64, f64)>;
 
-/// σr and σθ against radius from one ring profile, with optional analytical curves (pass the
-/// Risnes σr and σθ as (r mm, σ MPa) series; see [`risnes_curves`]).
+/// Analytical σr and σθ as (r mm, σ MPa) curves (e.g. Risnes, see [`risnes_curves`]), with
+/// the legend's name for them.
+#[derive(Debug, Clone)]
+pub struct AnalyticalCurves {
+    /// Legend name, e.g. "Risnes et al. (1982)".
+    pub name: String,
+    pub sigma_r: Curve,
+    pub sigma_theta: Curve,
+}
+
+/// σr and σθ against radius from one ring profile, with analytical curves: the first set
+/// dashed, a second dotted (the TWC figures give Risnes with both readings of the outer
+/// stress, spec §7.1).
 #[derive(Debug, Clone)]
 pub struct RingFigure<'a> {
     /// The DEM profile.
     pub ring: &'a RingProfile,
-    /// Analytical (σr, σθ) curves, e.g. Risnes et al. (1982).
-    pub analytical: Option<(Curve, Curve)>,
+    /// Analytical curve sets, at most two drawn.
+    pub analytical: Vec<AnalyticalCurves>,
     /// Hole radius (mm), drawn as a vertical line.
     pub hole_radius_mm: f64,
     /// Figure title.
@@ -729,8 +740,10 @@ impl Figure for RingFigure<'_> {
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult {
         let area = root.titled(&self.title, font(CAPTION)).map_err(err)?;
         let ring = self.ring;
-        let an = self.analytical.as_ref();
-        let an_pts = an.into_iter().flat_map(|(a, b)| a.iter().chain(b.iter()));
+        let an = &self.analytical[..self.analytical.len().min(2)];
+        let an_pts = an
+            .iter()
+            .flat_map(|c| c.sigma_r.iter().chain(c.sigma_theta.iter()));
         let x = range(
             ring.r_mm
                 .iter()
@@ -799,24 +812,31 @@ impl Figure for RingFigure<'_> {
                         + Circle::new((0, 0), 4, colour.filled())
                 });
         }
-        if let Some((sr, st)) = an {
-            for (curve, colour, name) in [
-                (sr, blue, "σr, Risnes et al. (1982)"),
-                (st, red, "σθ, Risnes et al. (1982)"),
-            ] {
+        // Dash (size, spacing) of each set, and the legend's dashes to match.
+        // (Four legend segments each; the dashed set's last two are empty.)
+        type Dash = (u32, u32, [(i32, i32); 4]);
+        let dashes: [Dash; 2] = [
+            (8, 5, [(0, 7), (13, 20), (20, 20), (20, 20)]),
+            (2, 4, [(0, 2), (6, 8), (12, 14), (18, 20)]),
+        ];
+        for (c, &(size, gap, legend)) in an.iter().zip(&dashes) {
+            for (curve, colour, what) in [(&c.sigma_r, blue, "σr"), (&c.sigma_theta, red, "σθ")]
+            {
                 chart
                     .draw_series(DashedLineSeries::new(
                         curve.iter().copied(),
-                        8,
-                        5,
+                        size,
+                        gap,
                         colour.mix(0.8).stroke_width(2),
                     ))
                     .map_err(err)?
-                    .label(name)
+                    .label(format!("{what}, {}", c.name))
                     .legend(move |(px, py)| {
-                        EmptyElement::at((px, py))
-                            + PathElement::new([(0, 0), (7, 0)], colour.stroke_width(2))
-                            + PathElement::new([(13, 0), (20, 0)], colour.stroke_width(2))
+                        let seg = |k: usize| {
+                            let (a, b) = legend[k];
+                            PathElement::new([(a, 0), (b, 0)], colour.stroke_width(2))
+                        };
+                        EmptyElement::at((px, py)) + seg(0) + seg(1) + seg(2) + seg(3)
                     });
             }
         }
@@ -849,8 +869,8 @@ pub struct RunFigures<'a> {
     pub crack_half_extent_mm: f64,
     /// Grid snapshot for the maps, and the layer to draw.
     pub grid: Option<(&'a GridFrame, usize)>,
-    /// Latest ring profile, with optional analytical curves.
-    pub ring: Option<(&'a RingProfile, Option<(Curve, Curve)>)>,
+    /// Latest ring profile, with its analytical curves.
+    pub ring: Option<(&'a RingProfile, Vec<AnalyticalCurves>)>,
     /// Prefix of every title (e.g. the scenario name).
     pub title: String,
 }

@@ -942,12 +942,16 @@ pub fn report_text(out: &Path, quick_mode: bool) -> String {
                  DEM/Risnes {}); **{e2:.2} / {t2:.2} mm** with the c = {c2:.2} MPa, φ = {phi2:.1}° that \
                  Table 2's micro-properties give in the virtual triaxial tests (docs/lab/envelope.json; \
                  the like-for-like check, DEM/Risnes {}). DEM plastic width = radius of peak σθ on the \
-                 rings − Ri (table above).{}",
+                 rings − Ri (table above); the rings are measurement spheres of radius {} mm every {} mm \
+                 of radius.{}",
                 ratio(e),
                 ratio(e2),
+                s.output.ring_sphere_radius_mm,
+                s.output.ring_spacing_mm,
                 if p0 > 0.0 {
-                    " The rings figure shows total stress (σ' + P at each ring) against Risnes with P0, \
-                     outer stress read as effective."
+                    " The rings figure shows total stress (σ' + P at each ring) against Risnes with P0 \
+                     and Table 1's strength, with both readings of the outer stress: effective (dashed; \
+                     what the servo wall applies) and total (dotted)."
                 } else {
                     ""
                 }

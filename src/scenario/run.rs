@@ -21,7 +21,7 @@ use crate::measure::{
 use crate::output::breakout::{
     compute, BreakoutMetrics, BreakoutRow, HoleFrame, MetricsInput, OnsetCriterion,
 };
-use crate::output::plot::{draw_all, RunFigures};
+use crate::output::plot::{draw_all, AnalyticalCurves, RunFigures};
 use crate::output::vtk::VtkSeries;
 use crate::output::{BallsFrame, BondsFrame, BreakPoint, GridFrame, RingProfile, SeriesRow};
 use crate::specimen::{self, Specimen};
@@ -1231,8 +1231,8 @@ pub fn figures(scn: &Scenario, dir: &Path) -> Result<Vec<PathBuf>, RunError> {
     std::fs::create_dir_all(&figs).map_err(io(&figs))?;
     let ring = rings.last();
     // With flow, the TWC figure compares total stresses (issue 10): the rings' effective
-    // stress plus the pore pressure at each ring (β = 1), against Risnes with P0 and the outer
-    // stress read as effective (the servo wall applies σ'; the report gives both readings).
+    // stress plus the pore pressure at each ring (β = 1), against Risnes with P0 and both
+    // readings of the outer stress (the servo wall applies σ', so "effective" is ours).
     let twc = scn.specimen.shape == ShapeKind::Cylinder;
     let p0_mpa = match scn.schedule.first() {
         Some(st) if scn.flow.enabled && twc => st.p0_mpa,
@@ -1250,24 +1250,45 @@ pub fn figures(scn: &Scenario, dir: &Path) -> Result<Vec<PathBuf>, RunError> {
         tot
     });
     let ring = ring_total.as_ref().or(ring);
-    let risnes = ring.and_then(|_| {
-        if !twc {
-            return None;
-        }
-        let input = crate::analytical::RisnesInput {
-            sigma: scn.loading.sigma_r_mpa * 1e6,
-            outer_stress: crate::analytical::OuterStress::Effective,
-            p0: p0_mpa * 1e6,
-            ri: hole,
-            ro: scn.specimen.radius_mm * 1e-3,
-            height,
-            ..Default::default()
-        };
-        input
-            .solve()
-            .ok()
-            .map(|s| crate::output::plot::risnes_curves(&s, 200))
-    });
+    // Risnes with Table 1's strength (the paper's comparison), the outer stress read as
+    // effective (what the servo wall applies) and, with flow, also as total (spec §7.1).
+    let readings: &[(crate::analytical::OuterStress, &str)] = if p0_mpa > 0.0 {
+        &[
+            (
+                crate::analytical::OuterStress::Effective,
+                "outer σ effective",
+            ),
+            (crate::analytical::OuterStress::Total, "outer σ total"),
+        ]
+    } else {
+        &[(crate::analytical::OuterStress::Effective, "")]
+    };
+    let risnes: Vec<AnalyticalCurves> = readings
+        .iter()
+        .filter(|_| twc && ring.is_some())
+        .filter_map(|&(outer_stress, reading)| {
+            let input = crate::analytical::RisnesInput {
+                sigma: scn.loading.sigma_r_mpa * 1e6,
+                outer_stress,
+                p0: p0_mpa * 1e6,
+                ri: hole,
+                ro: scn.specimen.radius_mm * 1e-3,
+                height,
+                ..Default::default()
+            };
+            let (sigma_r, sigma_theta) =
+                crate::output::plot::risnes_curves(&input.solve().ok()?, 200);
+            Some(AnalyticalCurves {
+                name: if reading.is_empty() {
+                    "Risnes et al. (1982)".into()
+                } else {
+                    format!("Risnes, {reading}")
+                },
+                sigma_r,
+                sigma_theta,
+            })
+        })
+        .collect();
     let f = RunFigures {
         series: &series,
         breaks: &breaks,

@@ -161,7 +161,11 @@ fn every_figure_draws() {
     };
     let f = RingFigure {
         ring: &ring,
-        analytical: Some((sr, st)),
+        analytical: vec![AnalyticalCurves {
+            name: "Risnes et al. (1982)".into(),
+            sigma_r: sr,
+            sigma_theta: st,
+        }],
         hole_radius_mm: 8.0,
         title: "Stresses around the hole, 60 MPa (synthetic rings vs Risnes)".into(),
     };
@@ -207,7 +211,7 @@ fn empty_data_still_draws() {
     let ring = RingProfile::default();
     let f = RingFigure {
         ring: &ring,
-        analytical: None,
+        analytical: Vec::new(),
         hole_radius_mm: 8.0,
         title: "empty".into(),
     };
@@ -256,7 +260,7 @@ fn draw_all_writes_every_figure() {
             z_range: (0.0, 0.015),
             crack_half_extent_mm: 20.0,
             grid: Some((&g, 1)),
-            ring: Some((&ring, None)),
+            ring: Some((&ring, Vec::new())),
             title: "demo".into(),
         },
     )
