@@ -614,40 +614,32 @@ fn sensitivities(out: &Path) -> Vec<Check> {
         let hi = m.iter().copied().fold(0.0, f64::max);
         (hi - lo) / (0.5 * (hi + lo)).max(1e-12)
     };
-    // Masses at the common flow time of a sweep: (value, g).
-    let at_common = |runs: &[(String, PathBuf)]| -> Option<(f64, Vec<(String, f64)>)> {
-        let curves = sweep_curves(runs);
+    // The paper's claim is convergence as the steps per iteration grow: the two largest
+    // values (10,000 and 20,000 at the paper's size) are compared at the common flow time
+    // (the shortest run's end), with the iterations (pressure updates) each had by then.
+    if let Some((_, runs)) = finished(out, "sens-dem-steps") {
+        let curves = sweep_curves(&runs);
         let t = curves
             .iter()
             .filter_map(|c| c.1.last().map(|p| p.0))
-            .reduce(f64::min)?;
-        Some((
-            t,
-            curves
-                .iter()
-                .map(|(l, pts)| {
-                    (
-                        l.split(" = ").nth(1).unwrap_or(l).to_string(),
-                        value_at(pts, t),
-                    )
-                })
-                .collect(),
-        ))
-    };
-    // The paper's claim is convergence as the steps per iteration grow: the two largest
-    // values (10,000 and 20,000 at the paper's size) are compared.
-    if let Some((t, m)) = finished(out, "sens-dem-steps").and_then(|(_, r)| at_common(&r)) {
-        let mut by_n: Vec<(u64, f64)> = m
+            .reduce(f64::min)
+            .unwrap_or(0.0);
+        // (steps per iteration, mass g at t, iterations ended by t).
+        let mut by_n: Vec<(u64, f64, usize)> = curves
             .iter()
-            .filter_map(|(l, x)| Some((l.parse().ok()?, *x)))
+            .filter_map(|(l, pts)| {
+                let n = l.split(" = ").nth(1)?.parse().ok()?;
+                let done = pts.iter().filter(|p| p.0 <= t * (1.0 + 1e-9)).count();
+                Some((n, value_at(pts, t), done))
+            })
             .collect();
         by_n.sort_by_key(|x| x.0);
-        if let [.., (na, a), (nb, b)] = by_n[..] {
+        if let [.., (na, a, ia), (nb, b, ib)] = by_n[..] {
             dem.ours = format!(
                 "at the common flow time {:.2} ms: {}; {na} against {nb} differ by {:.0} %{}",
                 1e3 * t,
                 by_n.iter()
-                    .map(|(l, x)| format!("{l}: {x:.3} g"))
+                    .map(|(l, x, _)| format!("{l}: {x:.3} g"))
                     .collect::<Vec<_>>()
                     .join(", "),
                 100.0 * spread(&[a, b]),
@@ -659,7 +651,10 @@ fn sensitivities(out: &Path) -> Vec<Check> {
             );
             dem.verdict = verdict(spread(&[a, b]) <= SPREAD_SAME);
             if dem.verdict == Verdict::Disagrees {
-                dem.why = "not known".into();
+                dem.why = format!(
+                    "not known; by then the {na}-step run had ended {ia} iterations (pressure \
+                     updates) and the {nb}-step run {ib}, so the comparison rests on very few"
+                );
             }
         }
     }
