@@ -10,7 +10,7 @@
 
 use std::path::{Path, PathBuf};
 
-use sanding::reproduce::agreement::{FACTOR, V_CLEAR, V_NEAR};
+use sanding::reproduce::agreement::{checks, Verdict, FACTOR, V_CLEAR, V_NEAR};
 use sanding::reproduce::{
     pooled_v_shape, reproduce, risnes_thickness, table2_strength, ReproduceOptions, TABLE1_STRENGTH,
 };
@@ -99,6 +99,15 @@ fn quick_v_shape_along_sigma_h_only_when_anisotropic() {
         "60/60 MPa V-shape ratio {iso}"
     );
     assert!(aniso > 1.5 * iso);
+    // The report's agreement table reads the same runs with the same margins.
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(report.contains("## Agreement with the paper"));
+    let shapes: Vec<Verdict> = checks(&out)
+        .into_iter()
+        .filter(|c| c.paper.contains("V-shaped") || c.paper.contains("uniform circular"))
+        .map(|c| c.verdict)
+        .collect();
+    assert_eq!(shapes, [Verdict::Agrees, Verdict::Agrees]);
     let _ = std::fs::remove_dir_all(&out);
 }
 
