@@ -272,6 +272,19 @@ print("vtk ok")
     assert!(!sanding::scenario::run::reanalyse(&scn, &dir).unwrap());
     assert_eq!(read(&dir, "summary.json"), summary);
     assert_eq!(read(&dir, "breakout.csv"), breakout);
+    // The flow's start the run records equals the first record's end less one iteration
+    // (how runs of older builds get it).
+    let t0 = v["flow_start_time_s"].as_f64().unwrap();
+    let series = read(&dir, "series.csv");
+    let first: Vec<&str> = series.lines().nth(1).unwrap().split(',').collect();
+    let head: Vec<&str> = series.lines().next().unwrap().split(',').collect();
+    let col = |name: &str| -> f64 {
+        first[head.iter().position(|h| *h == name).unwrap()]
+            .parse()
+            .unwrap()
+    };
+    let rebuilt = col("time_s") - scn.flow.dem_steps_per_iteration as f64 * col("dt_s");
+    assert!((rebuilt - t0).abs() <= 1e-12 * t0, "{rebuilt} vs {t0}");
     // The cracks before the flow (split off breaks.csv by time at the flow's start) and the
     // engine's count of those during the flow add up to all since drilling.
     let dry = sanding::scenario::run::preflow_metrics(&scn, &dir).unwrap();

@@ -2,23 +2,24 @@
 //! says so, and why if known"): each claim of the paper the issue lists, the paper's number,
 //! ours, the criterion, and whether they agree. Every figure is computed here from the case
 //! folders; the criteria are the constants below, stated in the report beside each verdict.
+//! A reason is printed only when the numbers it rests on hold; otherwise "not known".
 //!
 //! Two comparisons are made on the paper's own footing rather than on the end-of-run table:
 //! - the block breakouts' depths are the paper's *dry* plastic thickness (§4.3: before flow),
 //!   so they are taken from the cracks made before the flow began
 //!   ([`crate::scenario::run::preflow_metrics`]);
-//! - the step-rate tests' final steps (58/20 against 65/1 MPa, Fig. 18–20) are compared over
-//!   the same length of time from the start of each step: the 65/1 case's last step runs for
-//!   the rest of its flow time (0.52–0.6 s in the paper, five of our iterations at 0.05 of the
-//!   time) while 58/20's last step has the per-step limit (one iteration).
+//! - the step-rate tests' final steps (σ' 58 MPa at P0 20 MPa against σ' 65 MPa at P0 1 MPa,
+//!   Fig. 18–20) are compared over the same length of time from the start of each step: the
+//!   65 MPa case's last step runs for the rest of its flow time (0.52–0.6 s in the paper)
+//!   while the 58 MPa case's last step has the per-step limit.
 
 use std::path::{Path, PathBuf};
 
 use super::{
-    fraction, mohr_coulomb_ucs, pooled_v_shape, risnes_thickness, summary, sweep_curves,
-    table2_strength, table2_ucs, value_at, TABLE1_STRENGTH,
+    fraction, mohr_coulomb_ucs, p0_masses, pooled_v_shape, risnes_thickness, spread, summary,
+    sweep_curves, table2_strength, table2_ucs, value_at, TABLE1_STRENGTH,
 };
-use crate::scenario::run::{metrics_upto, preflow_metrics};
+use crate::scenario::run::{before, flow_start_time_s, metrics_upto, preflow_metrics};
 use crate::scenario::Scenario;
 
 /// Two figures agree when their ratio lies within [1/FACTOR, FACTOR]: the issue's margin
@@ -28,13 +29,19 @@ pub const FACTOR: f64 = 2.0;
 pub const V_CLEAR: f64 = 1.8;
 /// A V-shape ratio "near 1" (uniform ring): within this range.
 pub const V_NEAR: (f64, f64) = (0.67, 1.5);
-/// "Insensitive", "converged", "the same": a spread (max − min)/mean of at most this.
+/// "Insensitive", "converged", "the same", "slightly more": a spread
+/// (max − min)/((max + min)/2) of at most this.
 pub const SPREAD_SAME: f64 = 0.2;
 /// "Much less": at most this fraction of the other.
 pub const MUCH_LESS: f64 = 2.0 / 3.0;
 /// A "jump" of produced mass from P0 = 10 to 15 MPa: an increase at least this many times
-/// the increase from 5 to 10 MPa (both steps are 5 MPa).
+/// the (positive) increase from 5 to 10 MPa (both steps are 5 MPa).
 pub const JUMP: f64 = 2.0;
+/// The paper's onset of sanding in the step-rate test (Fig. 18), σ' in MPa.
+pub const PAPER_ONSET_MPA: f64 = 30.0;
+/// Below this many iterations (pressure updates) by the common time, a comparison of runs
+/// with different steps per iteration rests on too few to judge convergence.
+pub const FEW_ITERATIONS: usize = 5;
 
 /// Whether our figure agrees with the paper's claim.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -43,7 +50,7 @@ pub enum Verdict {
     Disagrees,
     /// A case it needs has not finished.
     NotRun,
-    /// The cases have finished, but their folders lack a file the check reads (the quick
+    /// The cases have finished, but their folders lack what the check reads (the quick
     /// report's folders keep no `breaks.csv`, older runs no sphere counts).
     NoData,
 }
@@ -78,17 +85,23 @@ fn check(case: &'static str, paper: &'static str) -> Check {
     }
 }
 
+impl Check {
+    /// Sets the verdict; a disagreement gets `why` (or "not known" when it is `None`).
+    fn decide(&mut self, ok: bool, why: impl FnOnce() -> Option<String>) {
+        self.verdict = if ok {
+            Verdict::Agrees
+        } else {
+            Verdict::Disagrees
+        };
+        if !ok {
+            self.why = why().unwrap_or_else(|| "not known".into());
+        }
+    }
+}
+
 fn within_factor(a: f64, b: f64) -> bool {
     let r = a / b;
     r.is_finite() && (1.0 / FACTOR..=FACTOR).contains(&r)
-}
-
-fn verdict(ok: bool) -> Verdict {
-    if ok {
-        Verdict::Agrees
-    } else {
-        Verdict::Disagrees
-    }
 }
 
 /// A case's scenario and its run folders (one, or one per sweep value), when every run has
@@ -117,18 +130,22 @@ fn fraction_note(out: &Path, name: &str) -> String {
         .unwrap_or_default()
 }
 
-/// Dry (before-flow) failed-zone depth of a block case, mean over its runs of the maximum
-/// and of the mean over sectors (mm).
-fn dry_depth(s: &Scenario, runs: &[(String, PathBuf)]) -> Option<(f64, f64)> {
+/// The dry (before-flow) metrics of a block case: the mean over its runs of the deepest
+/// and of the mean failed-zone depth (mm), and the V-shape ratio of the pooled counts.
+/// Single runs and seed sweeps only: every run has its own dry state.
+fn dry_state(s: &Scenario, runs: &[(String, PathBuf)]) -> Option<(f64, f64, f64)> {
     let mut m = Vec::new();
     for (_, d) in runs {
-        let x = preflow_metrics(s, d).ok()?;
-        m.push((x.failed_zone_depth_max_mm, x.failed_zone_depth_mean_mm));
+        m.push(preflow_metrics(s, d).ok()?);
     }
     let n = m.len().max(1) as f64;
+    let (h, big) = m.iter().fold((0, 0), |a, x| {
+        (a.0 + x.breaks_near_sigma_h, a.1 + x.breaks_near_sigma_big_h)
+    });
     Some((
-        m.iter().map(|x| x.0).sum::<f64>() / n,
-        m.iter().map(|x| x.1).sum::<f64>() / n,
+        m.iter().map(|x| x.failed_zone_depth_max_mm).sum::<f64>() / n,
+        m.iter().map(|x| x.failed_zone_depth_mean_mm).sum::<f64>() / n,
+        crate::output::breakout::v_shape_ratio(h, big),
     ))
 }
 
@@ -169,7 +186,7 @@ fn twc_dry(out: &Path) -> Check {
         dem / t2
     );
     c.criterion = format!("DEM within ×{FACTOR} of both");
-    c.verdict = verdict(within_factor(dem, t1) && within_factor(dem, t2));
+    c.decide(within_factor(dem, t1) && within_factor(dem, t2), || None);
     c
 }
 
@@ -191,12 +208,23 @@ fn twc_flow(out: &Path) -> Check {
     };
     let p0 = s.schedule.first().map_or(0.0, |x| x.p0_mpa);
     let (t1, _) = risnes_thickness(&s, p0, TABLE1_STRENGTH);
+    let step = s.output.ring_spacing_mm;
     c.ours = format!(
         "DEM {w:.2} mm with flow against {w0:.2} mm dry; Risnes with P0 {t1:.2} mm (×{:.2})",
         w / t1
     );
-    c.criterion = format!("wider than dry, and within ×{FACTOR} of Risnes");
-    c.verdict = verdict(w > w0 && within_factor(w, t1));
+    c.criterion = format!(
+        "wider than dry by at least the ring spacing ({step} mm), and within ×{FACTOR} of Risnes"
+    );
+    c.decide(w - w0 >= step && within_factor(w, t1), || {
+        (w > w0 && w - w0 < step).then(|| {
+            format!(
+                "the widths differ by {:.2} mm, less than the {step} mm spacing of the rings: \
+                 the growth is not resolved",
+                w - w0
+            )
+        })
+    });
     c
 }
 
@@ -220,8 +248,8 @@ fn block_depths(out: &Path) -> Vec<Check> {
             let Some((s, runs)) = finished(out, name) else {
                 return c;
             };
-            let (Some((dmax, dmean)), Some(end_max), Some(end_mean)) = (
-                dry_depth(&s, &runs),
+            let (Some((dmax, dmean, _)), Some(end_max), Some(end_mean)) = (
+                dry_state(&s, &runs),
                 mean_of(&runs, "failed_zone_depth_max_mm"),
                 mean_of(&runs, "failed_zone_depth_mean_mm"),
             ) else {
@@ -235,10 +263,7 @@ fn block_depths(out: &Path) -> Vec<Check> {
                 fraction_note(out, name)
             );
             c.criterion = format!("deepest dry depth within ×{FACTOR} of the paper's");
-            c.verdict = verdict(within_factor(dmax, mm));
-            if c.verdict == Verdict::Disagrees {
-                c.why = "not known".into();
-            }
+            c.decide(within_factor(dmax, mm), || None);
             c
         })
         .collect()
@@ -257,27 +282,30 @@ fn block_shapes(out: &Path) -> Vec<Check> {
         (&mut aniso, "block-aniso", true),
         (&mut iso, "block-iso", false),
     ] {
-        if finished(out, name).is_none() {
+        let Some((s, runs)) = finished(out, name) else {
             continue;
-        }
+        };
         let Some((h, big, ratio)) = pooled_v_shape(&out.join(name)) else {
             continue;
         };
-        let depth = finished(out, name).and_then(|(_, r)| mean_of(&r, "depth_ratio_h_H"));
+        let depth = mean_of(&runs, "depth_ratio_h_H");
+        let dry = dry_state(&s, &runs).map_or(String::new(), |d| {
+            format!("; before the flow: V-shape ratio {:.2}", d.2)
+        });
         c.ours = format!(
-            "V-shape ratio {ratio:.2} ({h} cracks in the σh quadrants, {big} in the σH ones); \
-             depth ratio h/H {}",
+            "at the end of the flow: V-shape ratio {ratio:.2} ({h} cracks in the σh quadrants, \
+             {big} in the σH ones), depth ratio h/H {}{dry}",
             depth.map_or("—".into(), |d| format!("{d:.2}"))
         );
         if clear {
-            c.criterion = format!("V-shape ratio ≥ {V_CLEAR}");
-            c.verdict = verdict(ratio >= V_CLEAR);
+            c.criterion = format!("V-shape ratio at the end ≥ {V_CLEAR}");
+            c.decide(ratio >= V_CLEAR, || None);
         } else {
-            c.criterion = format!("V-shape ratio within [{}, {}]", V_NEAR.0, V_NEAR.1);
-            c.verdict = verdict((V_NEAR.0..=V_NEAR.1).contains(&ratio));
-        }
-        if c.verdict == Verdict::Disagrees {
-            c.why = "not known".into();
+            c.criterion = format!(
+                "V-shape ratio at the end within [{}, {}]",
+                V_NEAR.0, V_NEAR.1
+            );
+            c.decide((V_NEAR.0..=V_NEAR.1).contains(&ratio), || None);
         }
     }
     vec![aniso, iso]
@@ -304,32 +332,35 @@ fn iso_against_aniso_sand(out: &Path) -> Check {
         ma / mi
     );
     c.criterion = format!(
-        "60/30 more than 60/60, by at most {:.0} %",
+        "60/30 more than 60/60, with a spread ≤ {:.0} %",
         100.0 * SPREAD_SAME
     );
-    c.verdict = verdict(ma > mi && ma <= (1.0 + SPREAD_SAME) * mi);
-    if c.verdict == Verdict::Disagrees {
-        let (di, da) = (
-            mean_of(&ri, "failed_zone_depth_mean_mm"),
-            mean_of(&ra, "failed_zone_depth_mean_mm"),
-        );
-        let weak = table2_ucs().map_or(String::new(), |u| {
-            format!(
+    c.decide(ma > mi && spread(&[ma, mi]) <= SPREAD_SAME, || {
+        // The reasons below are printed only where their numbers hold.
+        let mut why = Vec::new();
+        let u1 = mohr_coulomb_ucs(TABLE1_STRENGTH);
+        if let Some(u) = table2_ucs().filter(|&u| u < 0.5 * u1) {
+            why.push(format!(
                 "Table 2's micro-properties make a rock far weaker unconfined than Table 1's \
-                 (UCS {u:.1} MPa in the virtual test against {:.1} MPa from c, φ); ",
-                mohr_coulomb_ucs(TABLE1_STRENGTH)
-            )
-        });
-        c.why = match (di, da) {
-            (Some(di), Some(da)) if ma < mi && di > da => format!(
-                "not known for certain: {weak}our 60/60 MPa hole fails all round (mean \
-                 failed-zone depth {di:.1} mm over the sectors at the end) and the 60/30 MPa one \
-                 in two lobes (mean {da:.1} mm), so more failed rock is open to the flow in the \
-                 isotropic case"
-            ),
-            _ => "not known".into(),
-        };
-    }
+                 (UCS {u:.1} MPa in the virtual test against {u1:.1} MPa from c, φ)"
+            ));
+        }
+        let (di, da, ri_h, ra_h) = (
+            mean_of(&ri, "failed_zone_depth_mean_mm")?,
+            mean_of(&ra, "failed_zone_depth_mean_mm")?,
+            mean_of(&ri, "depth_ratio_h_H")?,
+            mean_of(&ra, "depth_ratio_h_H")?,
+        );
+        if ma < mi && di > da && (V_NEAR.0..=V_NEAR.1).contains(&ri_h) && ra_h >= V_CLEAR {
+            why.push(format!(
+                "our 60/60 MPa hole fails all round (mean failed-zone depth {di:.1} mm over the \
+                 sectors at the end, depth ratio h/H {ri_h:.2}) and the 60/30 MPa one in two lobes \
+                 (mean {da:.1} mm, ratio {ra_h:.2}), so more failed rock is open to the flow in \
+                 the isotropic case"
+            ));
+        }
+        (!why.is_empty()).then(|| format!("not known for certain: {}", why.join("; ")))
+    });
     c
 }
 
@@ -340,19 +371,9 @@ fn pressure_series(out: &Path) -> Vec<Check> {
     let Some((_, runs)) = finished(out, name) else {
         return vec![order, jump];
     };
-    let mut pts: Vec<(f64, f64)> = Vec::new();
-    for (label, d) in &runs {
-        let (Some(p0), Some(m)) = (
-            label
-                .strip_prefix("p0_mpa=")
-                .and_then(|x| x.parse::<f64>().ok()),
-            summary(d).and_then(|v| v["produced_mass_g"].as_f64()),
-        ) else {
-            return vec![order, jump];
-        };
-        pts.push((p0, m));
-    }
-    pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let Some(pts) = p0_masses(&runs) else {
+        return vec![order, jump];
+    };
     let frac = fraction_note(out, name);
     order.ours = format!(
         "{}{frac}",
@@ -362,36 +383,72 @@ fn pressure_series(out: &Path) -> Vec<Check> {
             .join(", ")
     );
     order.criterion = "rises at every step of P0".into();
-    order.verdict = verdict(pts.windows(2).all(|w| w[1].1 > w[0].1));
+    order.decide(pts.windows(2).all(|w| w[1].1 > w[0].1), || None);
     let mass = |p: f64| pts.iter().find(|x| x.0 == p).map(|x| x.1);
     if let (Some(a), Some(b), Some(c)) = (mass(5.0), mass(10.0), mass(15.0)) {
         jump.ours = format!(
-            "+{:.3} g from 10 to 15 MPa against +{:.3} g from 5 to 10 MPa (×{:.2}){frac}",
+            "{:+.3} g from 10 to 15 MPa against {:+.3} g from 5 to 10 MPa{frac}",
             c - b,
             b - a,
-            (c - b) / (b - a)
         );
-        jump.criterion = format!("the 10→15 MPa increase ≥ {JUMP}× the 5→10 MPa one");
-        jump.verdict = verdict(c - b >= JUMP * (b - a));
-        if jump.verdict == Verdict::Disagrees {
-            jump.why = if frac.is_empty() {
-                "not known".into()
-            } else {
-                "not known; the runs are still producing at their end, so the full length may \
-                 differ (the paper's curves run to 0.05 s)"
-                    .into()
-            };
-        }
+        jump.criterion =
+            format!("both increases positive, the 10→15 MPa one ≥ {JUMP}× the 5→10 MPa one");
+        // Whether the 10 and 15 MPa runs still produced in their last iteration.
+        let still: Vec<String> = sweep_curves(&runs)
+            .iter()
+            .filter(|(l, _)| l.ends_with(" = 10.0") || l.ends_with(" = 15.0"))
+            .filter_map(|(l, p)| {
+                let n = p.len();
+                (n >= 2 && p[n - 1].1 > p[n - 2].1)
+                    .then(|| l.split(" = ").nth(1).unwrap_or(l).to_string())
+            })
+            .collect();
+        let full = fraction(&out.join(name)).map(|f| f.1);
+        jump.decide(b - a > 0.0 && c - b >= JUMP * (b - a), || {
+            let full = full?;
+            (!still.is_empty()).then(|| {
+                format!(
+                    "not known; the {} MPa run(s) still produced sand in their last iteration, so \
+                     the paper's full {full} s of flow may differ",
+                    still.join(" and ")
+                )
+            })
+        });
     }
     vec![order, jump]
 }
 
-/// (time s, load step, cumulative mass g, cumulative breaks, cumulative grains).
-type Rec = (f64, usize, f64, u64, u64);
+/// One row of a run's `series.csv`, as the step-rate checks read it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(super) struct Record {
+    pub time_s: f64,
+    pub load_step: usize,
+    /// Cumulative produced mass (g), broken bonds and grains since the flow began.
+    pub mass_g: f64,
+    pub breaks: u64,
+    pub grains: u64,
+}
 
-/// A step-rate run's coupled records: (time s, load step, cumulative mass g, cumulative
-/// breaks, cumulative grains), with the flow's start as a first record at zero.
-fn step_records(s: &Scenario, dir: &Path) -> Option<Vec<Rec>> {
+/// One load step of a run's flow.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(super) struct StepSpan {
+    /// Schedule index.
+    pub k: usize,
+    /// Simulated time at its start and at its last record (s).
+    pub t0: f64,
+    pub t1: f64,
+    /// Cumulative produced mass at its start (g).
+    pub mass0: f64,
+    /// Produced mass (g), bonds broken and grains produced during it.
+    pub mass: f64,
+    pub breaks: u64,
+    pub grains: u64,
+    /// Its iterations (records).
+    pub iterations: usize,
+}
+
+/// A run's records, with the flow's start as a first record of nothing produced.
+pub(super) fn records(s: &Scenario, dir: &Path) -> Option<Vec<Record>> {
     #[derive(serde::Deserialize)]
     struct Row {
         time_s: f64,
@@ -402,194 +459,224 @@ fn step_records(s: &Scenario, dir: &Path) -> Option<Vec<Rec>> {
         produced_count: u64,
     }
     let rows: Vec<Row> = crate::output::table::read_csv(&dir.join("series.csv")).ok()?;
-    let t0 = crate::scenario::run::flow_start_time_s(s, dir)?;
-    let mut v = vec![(t0, 0, 0.0, 0, 0)];
-    v.extend(rows.iter().map(|r| {
-        (
-            r.time_s,
-            r.load_step,
-            r.produced_mass_g,
-            r.bonds_broken_tension + r.bonds_broken_shear,
-            r.produced_count,
-        )
+    let mut v = vec![Record {
+        time_s: flow_start_time_s(s, dir)?,
+        load_step: 0,
+        mass_g: 0.0,
+        breaks: 0,
+        grains: 0,
+    }];
+    v.extend(rows.iter().map(|r| Record {
+        time_s: r.time_s,
+        load_step: r.load_step,
+        mass_g: r.produced_mass_g,
+        breaks: r.bonds_broken_tension + r.bonds_broken_shear,
+        grains: r.produced_count,
     }));
     Some(v)
 }
 
-/// A run's final load step: (its start time s, its curve of (time since its start s, mass
-/// produced since its start g)).
-fn final_step(recs: &[Rec]) -> Option<(f64, Vec<(f64, f64)>)> {
-    let last = recs.last()?.1;
-    let i = recs.iter().rposition(|r| r.1 != last || r.0 == recs[0].0)?;
-    let (t0, m0) = (recs[i].0, recs[i].2);
-    let pts = recs[i + 1..]
-        .iter()
-        .map(|r| (r.0 - t0, r.2 - m0))
-        .collect::<Vec<_>>();
-    (!pts.is_empty()).then_some((t0, pts))
+/// The load steps of `recs` (first the flow's start, then one record per iteration, load
+/// steps in increasing order): each from the record before its first to its last.
+pub(super) fn spans(recs: &[Record]) -> Vec<StepSpan> {
+    let mut out = Vec::new();
+    let mut start = 0;
+    for i in 1..recs.len() {
+        let r = &recs[i];
+        if recs.get(i + 1).is_some_and(|n| n.load_step == r.load_step) {
+            continue;
+        }
+        let s = &recs[start];
+        out.push(StepSpan {
+            k: r.load_step,
+            t0: s.time_s,
+            t1: r.time_s,
+            mass0: s.mass_g,
+            mass: r.mass_g - s.mass_g,
+            breaks: r.breaks - s.breaks,
+            grains: r.grains - s.grains,
+            iterations: i - start,
+        });
+        start = i;
+    }
+    out
 }
 
-/// The produced mass, breaks and grains of each stress level (load steps with the same
-/// σ'H/σ'h, in schedule order): (σ'H MPa, mass g, breaks, grains).
-fn levels(s: &Scenario, recs: &[Rec]) -> Vec<(f64, f64, u64, u64)> {
-    let mut out: Vec<(f64, f64, u64, u64)> = Vec::new();
-    let (mut m0, mut b0, mut g0) = (0.0, 0, 0);
-    for k in 0..s.schedule.len() {
-        let Some(end) = recs.iter().skip(1).rfind(|r| r.1 == k) else {
-            break;
-        };
-        let sig = s.schedule[k]
-            .sigma_h_max_mpa
-            .unwrap_or(s.loading.sigma_x_mpa);
+/// The curve of a step: (time since its start s, mass since its start g) at each record.
+fn step_curve(recs: &[Record], span: &StepSpan) -> Vec<(f64, f64)> {
+    recs.iter()
+        .skip(1)
+        .filter(|r| r.load_step == span.k && r.time_s > span.t0)
+        .map(|r| (r.time_s - span.t0, r.mass_g - span.mass0))
+        .collect()
+}
+
+/// A load step as "σ' 58, P0 20 MPa" (σ'H/σ'h when they differ).
+pub(super) fn step_label(s: &Scenario, k: usize) -> String {
+    let st = &s.schedule[k];
+    let big = st.sigma_h_max_mpa.unwrap_or(s.loading.sigma_x_mpa);
+    let small = st.sigma_h_min_mpa.unwrap_or(s.loading.sigma_y_mpa);
+    if big == small {
+        format!("σ' {big}, P0 {} MPa", st.p0_mpa)
+    } else {
+        format!("σ' {big}/{small}, P0 {} MPa", st.p0_mpa)
+    }
+}
+
+/// σ'H of a load step (MPa).
+fn level_of(s: &Scenario, k: usize) -> f64 {
+    s.schedule[k]
+        .sigma_h_max_mpa
+        .unwrap_or(s.loading.sigma_x_mpa)
+}
+
+/// The stress levels of `spans` (consecutive load steps with the same σ'H): (σ'H MPa, mass
+/// g, breaks, grains, iterations).
+fn levels(s: &Scenario, spans: &[StepSpan]) -> Vec<(f64, f64, u64, u64, usize)> {
+    let mut out: Vec<(f64, f64, u64, u64, usize)> = Vec::new();
+    for sp in spans {
+        let sig = level_of(s, sp.k);
         match out.last_mut() {
             Some(l) if l.0 == sig => {
-                l.1 += end.2 - m0;
-                l.2 += end.3 - b0;
-                l.3 += end.4 - g0;
+                l.1 += sp.mass;
+                l.2 += sp.breaks;
+                l.3 += sp.grains;
+                l.4 += sp.iterations;
             }
-            _ => out.push((sig, end.2 - m0, end.3 - b0, end.4 - g0)),
+            _ => out.push((sig, sp.mass, sp.breaks, sp.grains, sp.iterations)),
         }
-        (m0, b0, g0) = (end.2, end.3, end.4);
     }
     out
 }
 
 fn step_rate(out: &Path) -> Vec<Check> {
     let mut onset = check("step-rate-58", "Fig. 18: onset of sanding at σ' = 30 MPa");
-    let mut massive = check("step-rate-58", "Fig. 18: massive sanding at 58/20 MPa");
+    let mut massive = check(
+        "step-rate-58",
+        "Fig. 18: massive sanding in the final step, σ' 58 MPa at P0 20 MPa",
+    );
     let mut less = check(
         "step-rate-65",
-        "Fig. 19: much less sanding in the final 65/1 MPa step than in the final 58/20 MPa one",
+        "Fig. 19: much less sanding in the final step at σ' 65, P0 1 MPa than in the 58 MPa case's final step",
     );
     let mut zone = check(
         "step-rate-65",
-        "Fig. 20: degraded zone small at 50/20, larger at 58/20, small again at 65/1 MPa",
+        "Fig. 20: degraded zone small at σ' 50 (P0 20), larger at 58 (P0 20), small again at 65 MPa (P0 1)",
     );
     less.needs.push("step-rate-58");
     zone.needs.push("step-rate-58");
-    let a = finished(out, "step-rate-58").and_then(|(s, r)| {
-        let d = r[0].1.clone();
-        step_records(&s, &d).map(|rec| (s, d, rec))
-    });
-    let b = finished(out, "step-rate-65").and_then(|(s, r)| {
-        let d = r[0].1.clone();
-        step_records(&s, &d).map(|rec| (s, d, rec))
-    });
-    if let Some((s, _, rec)) = &a {
-        let lv = levels(s, rec);
+    let load = |name: &str| {
+        let (s, r) = finished(out, name)?;
+        let d = r.first()?.1.clone();
+        let recs = records(&s, &d)?;
+        let sp = spans(&recs);
+        (!sp.is_empty()).then_some((s, d, recs, sp))
+    };
+    let a = load("step-rate-58");
+    let b = load("step-rate-65");
+    if let Some((s, _, _, sp)) = &a {
+        let lv = levels(s, sp);
         if let Some(first) = lv.iter().find(|l| l.1 > 0.0) {
             onset.ours = format!(
-                "first sand in the σ' = {} MPa level; per level (g, bonds broken): {}{}",
+                "first sand in the σ' = {} MPa level; per level (g, bonds broken, grains): {}{}",
                 first.0,
                 lv.iter()
-                    .map(|l| format!("{}: {:.3}, {}", l.0, l.1, l.2))
+                    .map(|l| format!("{}: {:.3}, {}, {}", l.0, l.1, l.2, l.3))
                     .collect::<Vec<_>>()
                     .join("; "),
                 fraction_note(out, "step-rate-58")
             );
-            onset.criterion =
-                "the first stress level with produced sand (pre-flow debris not counted) is 30 MPa"
-                    .into();
-            onset.verdict = verdict(first.0 == 30.0);
-            if onset.verdict == Verdict::Disagrees {
-                // Fewer bonds broke in the level than grains came out: most of those grains
-                // held no bond when the flow started.
-                onset.why = if first.2 < first.3 {
+            onset.criterion = format!(
+                "the first stress level with produced sand (pre-flow debris not counted) is \
+                 {PAPER_ONSET_MPA} MPa"
+            );
+            onset.decide(first.0 == PAPER_ONSET_MPA, || {
+                // A broken bond frees at most two grains: the rest held no bond.
+                let free = first.3.saturating_sub(2 * first.2);
+                (free > 0).then(|| {
                     format!(
                         "{} grains ({:.3} g) came out in the {} MPa level while {} bonds broke in \
-                         it: most were already free, their bonds gone with the drilled balls or \
-                         never made (partial bonding), and the first flow carries them out",
+                         it, so at least {free} of them held no bond when the flow started (their \
+                         bonds gone with the drilled balls, or never made: partial bonding); the \
+                         first flow carries them out",
                         first.3, first.1, first.0, first.2
                     )
-                } else {
-                    "not known".into()
-                };
-            }
+                })
+            });
         }
-        // Massive: the final step produces more than any earlier one.
-        let steps: Vec<(usize, f64)> = (0..s.schedule.len())
-            .filter_map(|k| {
-                let end = rec.iter().rfind(|r| r.1 == k && r.0 > rec[0].0)?;
-                let start = rec
-                    .iter()
-                    .rfind(|r| r.0 < end.0 && (r.1 < k || r.0 == rec[0].0))?;
-                Some((k, end.2 - start.2))
-            })
-            .collect();
-        if let Some(&(k_last, m_last)) = steps.last() {
-            let (k_next, m_next) = steps[..steps.len() - 1]
+        // Massive: the final step's production rate above every earlier step's.
+        let rate = |x: &StepSpan| x.mass / (x.t1 - x.t0).max(1e-30);
+        if let Some((last, earlier)) = sp.split_last().filter(|(_, e)| !e.is_empty()) {
+            let top = earlier
                 .iter()
-                .copied()
-                .max_by(|x, y| x.1.total_cmp(&y.1))
-                .unwrap_or((k_last, 0.0));
-            let label = |k: usize| {
-                let st = &s.schedule[k];
-                format!(
-                    "{}/{}",
-                    st.sigma_h_max_mpa.unwrap_or(s.loading.sigma_x_mpa),
-                    st.p0_mpa
-                )
-            };
+                .max_by(|x, y| rate(x).total_cmp(&rate(y)))
+                .expect("non-empty");
             massive.ours = format!(
-                "final step ({}) {m_last:.3} g; the most of any earlier step {m_next:.3} g ({}){}",
-                label(k_last),
-                label(k_next),
+                "final step ({}) {:.0} g/s ({:.3} g in {:.2} ms); the fastest earlier step ({}) \
+                 {:.0} g/s{}",
+                step_label(s, last.k),
+                rate(last),
+                last.mass,
+                1e3 * (last.t1 - last.t0),
+                step_label(s, top.k),
+                rate(top),
                 fraction_note(out, "step-rate-58")
             );
-            massive.criterion = "the final step produces more than any earlier step".into();
-            massive.verdict = verdict(m_last > m_next);
-            if massive.verdict == Verdict::Disagrees {
-                massive.why = "not known".into();
-            }
+            massive.criterion = "the final step produces sand faster than any earlier step".into();
+            massive.decide(rate(last) > rate(top), || None);
         }
     }
-    if let (Some((sa, da, ra)), Some((sb, db, rb))) = (&a, &b) {
-        if let (Some((ta, ca)), Some((tb, cb))) = (final_step(ra), final_step(rb)) {
-            let span = ca
-                .last()
-                .map_or(0.0, |p| p.0)
-                .min(cb.last().map_or(0.0, |p| p.0));
-            let (ma, mb) = (value_at(&ca, span), value_at(&cb, span));
-            let whole_b = cb.last().map_or(0.0, |p| p.1);
-            less.ours = format!(
-                "over the first {:.2} ms of each final step: 58/20 {ma:.3} g, 65/1 {mb:.3} g \
-                 (×{:.2}); the whole 65/1 step ({:.2} ms) {whole_b:.3} g{}",
-                1e3 * span,
-                mb / ma,
-                1e3 * cb.last().map_or(0.0, |p| p.0),
-                fraction_note(out, "step-rate-65")
-            );
-            less.criterion = format!(
-                "65/1 at most {:.0} % of 58/20 over the same time from the step's start",
-                100.0 * MUCH_LESS
-            );
-            less.verdict = verdict(mb <= MUCH_LESS * ma);
-            if less.verdict == Verdict::Disagrees {
-                less.why = "not known".into();
-            }
-            // Fig. 20: mean failed-zone depth at the end of 50/20 (the 58 case's step
-            // before its last), of 58/20, and of 65/1 after the same time.
-            let depth = |s: &Scenario, d: &Path, t: f64| {
-                metrics_upto(s, d, t)
-                    .ok()
-                    .map(|m| m.failed_zone_depth_mean_mm)
-            };
+    if let (Some((sa, da, ra, spa)), Some((sb, db, rb, spb))) = (&a, &b) {
+        let (fa, fb) = (spa.last().expect("spans"), spb.last().expect("spans"));
+        let (ca, cb) = (step_curve(ra, fa), step_curve(rb, fb));
+        let span = (fa.t1 - fa.t0).min(fb.t1 - fb.t0);
+        let (ma, mb) = (value_at(&ca, span), value_at(&cb, span));
+        less.ours = format!(
+            "over the first {:.2} ms of each final step: {} {ma:.3} g, {} {mb:.3} g (×{:.2}); \
+             the whole {} step ({:.2} ms) {:.3} g{}",
+            1e3 * span,
+            step_label(sa, fa.k),
+            step_label(sb, fb.k),
+            mb / ma,
+            step_label(sb, fb.k),
+            1e3 * (fb.t1 - fb.t0),
+            fb.mass,
+            fraction_note(out, "step-rate-65")
+        );
+        less.criterion = format!(
+            "the 65 MPa case's final step produces at most {:.0} % of the 58 MPa case's over the \
+             same time from the step's start (and the latter produces sand)",
+            100.0 * MUCH_LESS
+        );
+        less.decide(ma > 0.0 && mb <= MUCH_LESS * ma, || None);
+        // Fig. 20: mean failed-zone depth at the end of the last step of the 58 case's
+        // level before its final one (σ' 50, P0 20 MPa), and after `span` into each final
+        // step.
+        let depth = |s: &Scenario, d: &Path, t: f64| {
+            metrics_upto(s, d, before(d, t))
+                .ok()
+                .map(|m| m.failed_zone_depth_mean_mm)
+        };
+        let final_level = level_of(sa, fa.k);
+        if let Some(prev) = spa.iter().rev().find(|x| level_of(sa, x.k) != final_level) {
             if let (Some(d50), Some(d58), Some(d65)) = (
-                depth(sa, da, ta),
-                depth(sa, da, ta + span),
-                depth(sb, db, tb + span),
+                depth(sa, da, prev.t1),
+                depth(sa, da, fa.t0 + span),
+                depth(sb, db, fb.t0 + span),
             ) {
                 zone.ours = format!(
-                    "mean failed-zone depth at the end of 50/20 {d50:.2} mm, of 58/20 {d58:.2} mm, \
-                     65/1 after the same {:.2} ms {d65:.2} mm{}",
+                    "mean failed-zone depth at the end of {} {d50:.2} mm; {:.2} ms into the final \
+                     steps: {} {d58:.2} mm, {} {d65:.2} mm{}",
+                    step_label(sa, prev.k),
                     1e3 * span,
+                    step_label(sa, fa.k),
+                    step_label(sb, fb.k),
                     fraction_note(out, "step-rate-65")
                 );
-                zone.criterion = "58/20 deeper than both 50/20 and 65/1".into();
-                zone.verdict = verdict(d58 > d50 && d58 > d65);
-                if zone.verdict == Verdict::Disagrees {
-                    zone.why = "not known".into();
-                }
+                zone.criterion =
+                    "the 58 MPa final step's zone deeper than both the step before its level's and the 65 MPa final step's"
+                        .into();
+                zone.decide(d58 > d50 && d58 > d65, || None);
             }
         }
     }
@@ -609,11 +696,6 @@ fn sensitivities(out: &Path) -> Vec<Check> {
         "sens-sphere-size",
         "§4.2: results insensitive to the measurement-sphere size once spheres hold ≥ 6 balls",
     );
-    let spread = |m: &[f64]| {
-        let lo = m.iter().copied().fold(f64::INFINITY, f64::min);
-        let hi = m.iter().copied().fold(0.0, f64::max);
-        (hi - lo) / (0.5 * (hi + lo)).max(1e-12)
-    };
     // The paper's claim is convergence as the steps per iteration grow: the two largest
     // values (10,000 and 20,000 at the paper's size) are compared at the common flow time
     // (the shortest run's end), with the iterations (pressure updates) each had by then.
@@ -646,26 +728,28 @@ fn sensitivities(out: &Path) -> Vec<Check> {
                 fraction_note(out, "sens-dem-steps")
             );
             dem.criterion = format!(
-                "the two largest steps per iteration within {:.0} % of each other",
+                "the two largest steps per iteration within a spread of {:.0} %",
                 100.0 * SPREAD_SAME
             );
-            dem.verdict = verdict(spread(&[a, b]) <= SPREAD_SAME);
-            if dem.verdict == Verdict::Disagrees {
-                dem.why = format!(
-                    "not known; by then the {na}-step run had ended {ia} iterations (pressure \
-                     updates) and the {nb}-step run {ib}, so the comparison rests on very few"
-                );
-            }
+            dem.decide(spread(&[a, b]) <= SPREAD_SAME, || {
+                (ia.min(ib) < FEW_ITERATIONS).then(|| {
+                    format!(
+                        "not known; by then the {na}-step run had ended {ia} iterations (pressure \
+                         updates) and the {nb}-step run {ib}, too few to judge convergence"
+                    )
+                })
+            });
         }
     }
     if let Some((_, runs)) = finished(out, "sens-k-sanded") {
-        let pts: Vec<(f64, f64)> = runs
+        let mut pts: Vec<(f64, f64)> = runs
             .iter()
             .filter_map(|(l, d)| {
                 let k: f64 = l.split_once('=')?.1.parse().ok()?;
                 Some((k, summary(d)?["produced_mass_g"].as_f64()?))
             })
             .collect();
+        pts.sort_by(|a, b| a.0.total_cmp(&b.0));
         let above: Vec<f64> = pts.iter().filter(|p| p.0 >= 50.0).map(|p| p.1).collect();
         let all: Vec<f64> = pts.iter().map(|p| p.1).collect();
         if above.len() >= 2 {
@@ -678,22 +762,20 @@ fn sensitivities(out: &Path) -> Vec<Check> {
                 fraction_note(out, "sens-k-sanded")
             );
             k.criterion = format!("spread ≤ {:.0} % for k ≥ 50 D", 100.0 * SPREAD_SAME);
-            k.verdict = verdict(spread(&above) <= SPREAD_SAME);
-            if k.verdict == Verdict::Disagrees {
-                k.why = "not known".into();
-            }
+            k.decide(spread(&above) <= SPREAD_SAME, || None);
         }
     }
     if let Some((_, runs)) = finished(out, "sens-sphere-size") {
-        // The fewest balls in a sphere: `None` for runs of builds before it was recorded.
-        let m: Option<Vec<(String, f64, Option<u64>)>> = runs
+        // The fewest balls in a sphere: `None` for runs of builds before it was recorded,
+        // and then the check has no data.
+        let m: Option<Vec<(String, f64, u64)>> = runs
             .iter()
             .map(|(l, d)| {
                 let v = summary(d)?;
                 Some((
                     l.split_once('=').map_or(l.as_str(), |x| x.1).to_string(),
                     v["produced_mass_g"].as_f64()?,
-                    v["sphere_balls_min"].as_u64(),
+                    v["sphere_balls_min"].as_u64()?,
                 ))
             })
             .collect();
@@ -702,25 +784,20 @@ fn sensitivities(out: &Path) -> Vec<Check> {
             sph.ours = format!(
                 "{}; spread {:.1} %{}",
                 m.iter()
-                    .map(|(l, g, n)| format!(
-                        "{l}: {g:.3} g (fewest balls in a sphere {})",
-                        n.map_or("not recorded".into(), |n| n.to_string())
-                    ))
+                    .map(|(l, g, n)| format!("{l}: {g:.3} g (fewest balls in a sphere {n})"))
                     .collect::<Vec<_>>()
                     .join(", "),
                 100.0 * spread(&masses),
                 fraction_note(out, "sens-sphere-size")
             );
             sph.criterion = format!(
-                "no sphere below 6 balls and a spread ≤ {:.0} %",
+                "every sphere ≥ 6 balls and a spread ≤ {:.0} %",
                 100.0 * SPREAD_SAME
             );
-            sph.verdict = verdict(
-                m.iter().all(|x| x.2.is_none_or(|n| n >= 6)) && spread(&masses) <= SPREAD_SAME,
+            sph.decide(
+                m.iter().all(|x| x.2 >= 6) && spread(&masses) <= SPREAD_SAME,
+                || None,
             );
-            if sph.verdict == Verdict::Disagrees {
-                sph.why = "not known".into();
-            }
         }
     }
     vec![dem, k, sph]
@@ -733,10 +810,11 @@ pub fn section(out: &Path) -> String {
     let mut r = format!(
         "## Agreement with the paper\n\nEach claim the issue lists, our figure and a stated \
          criterion (computed from the runs below; margins in `sanding::reproduce::agreement`). \
-         **{} agree, {} disagree, {} not run, {} without the files they need.** Block depths are the paper's dry figures, taken \
-         before the flow starts; the step-rate final steps are compared over the same time from \
-         each step's start.\n\n| case | paper | sanding | criterion | verdict | why, if known |\n\
-         |---|---|---|---|---|---|\n",
+         **{} agree, {} disagree, {} not run, {} without the files they need.** Block depths \
+         are the paper's dry figures, taken before the flow starts; the step-rate final steps \
+         are compared over the same time from each step's start. A reason is given where the \
+         numbers behind it hold.\n\n| case | paper | sanding | criterion | verdict | why, if \
+         known |\n|---|---|---|---|---|---|\n",
         n(Verdict::Agrees),
         n(Verdict::Disagrees),
         n(Verdict::NotRun),
@@ -751,12 +829,7 @@ pub fn section(out: &Path) -> String {
         };
         r.push_str(&format!(
             "| [{}](#{}) | {} | {} | {} | {v} | {} |\n",
-            c.case,
-            c.case,
-            c.paper,
-            c.ours,
-            c.criterion,
-            if c.why.is_empty() { "" } else { &c.why }
+            c.case, c.case, c.paper, c.ours, c.criterion, c.why
         ));
     }
     r.push('\n');
@@ -778,34 +851,53 @@ mod tests {
         assert!(section(&out).contains("**0 agree, 0 disagree, 16 not run, 0 without"));
     }
 
-    /// The final load step is cut from the step before it, and stress levels sum their P0
-    /// steps, on hand-made records of the step-rate-65 schedule (26 steps, the last at
-    /// 65/1 MPa): one record per step, three for the last.
+    /// Load steps are cut at the record before each step's first, and stress levels sum
+    /// their P0 steps, on hand-made records of the step-rate-65 schedule (26 steps, the last
+    /// at σ' 65, P0 1 MPa): one record per step, three for the last.
     #[test]
-    fn final_step_and_levels_of_a_step_rate_schedule() {
+    fn spans_and_levels_of_a_step_rate_schedule() {
         let s = Scenario::from_toml(preset("step-rate-65").unwrap()).unwrap();
         assert_eq!(s.schedule.len(), 26);
-        let mut recs: Vec<Rec> = vec![(1.0, 0, 0.0, 0, 0)];
+        let rec = |t: f64, k: usize, m: f64, b: u64, g: u64| Record {
+            time_s: t,
+            load_step: k,
+            mass_g: m,
+            breaks: b,
+            grains: g,
+        };
+        let mut recs = vec![rec(1.0, 0, 0.0, 0, 0)];
         for k in 0..25 {
             let n = k as u64 + 1;
-            recs.push((1.0 + 0.1 * n as f64, k, 0.01 * n as f64, n, 2 * n));
+            recs.push(rec(1.0 + 0.1 * n as f64, k, 0.01 * n as f64, n, 2 * n));
         }
         for (i, m) in [0.5, 0.8, 0.9].iter().enumerate() {
-            recs.push((3.5 + 0.1 * (i + 1) as f64, 25, 0.25 + m, 30 + i as u64, 60));
+            recs.push(rec(
+                3.5 + 0.1 * (i + 1) as f64,
+                25,
+                0.25 + m,
+                30 + i as u64,
+                60,
+            ));
         }
-        let (t0, pts) = final_step(&recs).unwrap();
-        assert!((t0 - 3.5).abs() < 1e-12);
-        assert_eq!(pts.len(), 3);
-        assert!((pts[0].0 - 0.1).abs() < 1e-12 && (pts[0].1 - 0.5).abs() < 1e-12);
+        let sp = spans(&recs);
+        assert_eq!(sp.len(), 26);
+        assert!(sp.iter().enumerate().all(|(k, x)| x.k == k));
+        assert!((sp[0].t0 - 1.0).abs() < 1e-12 && sp[0].iterations == 1);
+        let last = sp[25];
+        assert!((last.t0 - 3.5).abs() < 1e-12 && (last.t1 - 3.8).abs() < 1e-12);
+        assert_eq!((last.iterations, last.breaks, last.grains), (3, 7, 10));
+        assert!((last.mass - 0.9).abs() < 1e-12);
+        let c = step_curve(&recs, &last);
+        assert_eq!(c.len(), 3);
+        assert!((c[0].0 - 0.1).abs() < 1e-12 && (c[0].1 - 0.5).abs() < 1e-12);
         // Halfway through its second iteration: 0.5 + 0.5 × 0.3.
-        assert!((value_at(&pts, 0.15) - 0.65).abs() < 1e-12);
-        let lv = levels(&s, &recs);
+        assert!((value_at(&c, 0.15) - 0.65).abs() < 1e-12);
+        let lv = levels(&s, &sp);
         let sig: Vec<f64> = lv.iter().map(|l| l.0).collect();
         assert_eq!(sig, [10.0, 20.0, 30.0, 40.0, 50.0, 65.0]);
-        // Five P0 steps of 0.01 g, 1 break and 2 grains each per level; the last level all
-        // that its step added.
-        assert!((lv[0].1 - 0.05).abs() < 1e-12 && lv[0].2 == 5 && lv[0].3 == 10);
-        assert!((lv[5].1 - 0.9).abs() < 1e-12 && lv[5].2 == 7 && lv[5].3 == 10);
+        // Five P0 steps of 0.01 g, 1 break and 2 grains each per level.
+        assert!((lv[0].1 - 0.05).abs() < 1e-12 && (lv[0].2, lv[0].3, lv[0].4) == (5, 10, 5));
+        assert_eq!(step_label(&s, 25), "σ' 65, P0 1 MPa");
     }
 
     /// Table 1's c = 4.3 MPa, φ = 46.5° give an unconfined strength of 21.5 MPa

@@ -318,12 +318,7 @@ pub fn pooled_v_shape(dir: &Path) -> Option<(usize, usize, f64)> {
 /// Fig. 17: whether the produced mass rises with P0, and the step from 10 to 15 MPa against
 /// the one before it.
 fn p0_series_line(runs: &[(String, PathBuf)]) -> Option<String> {
-    let mut pts: Vec<(f64, f64)> = Vec::new();
-    for (label, d) in runs {
-        let p0: f64 = label.strip_prefix("p0_mpa=")?.parse().ok()?;
-        pts.push((p0, summary(d)?["produced_mass_g"].as_f64()?));
-    }
-    pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let pts = p0_masses(runs)?;
     let rising = pts.windows(2).all(|w| w[1].1 > w[0].1);
     let mass = |p: f64| pts.iter().find(|x| x.0 == p).map(|x| x.1);
     let jump = match (mass(5.0), mass(10.0), mass(15.0)) {
@@ -373,51 +368,52 @@ fn p0_series_line(runs: &[(String, PathBuf)]) -> Option<String> {
     ))
 }
 
+/// (P0 MPa, produced mass g) of each run of the outer-pressure series, by P0; `None` until
+/// every run has finished.
+fn p0_masses(runs: &[(String, PathBuf)]) -> Option<Vec<(f64, f64)>> {
+    let mut pts: Vec<(f64, f64)> = Vec::new();
+    for (label, d) in runs {
+        let p0: f64 = label.strip_prefix("p0_mpa=")?.parse().ok()?;
+        pts.push((p0, summary(d)?["produced_mass_g"].as_f64()?));
+    }
+    pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+    Some(pts)
+}
+
+/// The spread of a set of values: (max − min)/((max + min)/2), 0 for one value.
+fn spread(m: &[f64]) -> f64 {
+    let lo = m.iter().copied().fold(f64::INFINITY, f64::min);
+    let hi = m.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    (hi - lo) / (0.5 * (hi + lo)).max(1e-12)
+}
+
 /// Fig. 18: the produced mass during each stress level of a step-rate schedule, and within
 /// it during each P0 step, from `series.csv` (the mass at a step's last record less the
 /// mass at the step before's), so that where sanding takes off can be read against the
 /// paper's onset at σ' = 30 MPa. The first grain's load step is given too.
 fn onset_line(s: &Scenario, dir: &Path) -> Option<String> {
     let v = summary(dir)?;
-    #[derive(serde::Deserialize)]
-    struct Row {
-        load_step: usize,
-        produced_mass_g: f64,
-    }
-    let rows: Vec<Row> = crate::output::table::read_csv(&dir.join("series.csv")).ok()?;
-    let mut at_end = vec![None; s.schedule.len()];
-    let mut per_step = vec![0usize; s.schedule.len()];
-    for r in &rows {
-        if let Some(x) = at_end.get_mut(r.load_step) {
-            *x = Some(r.produced_mass_g);
-            per_step[r.load_step] += 1;
-        }
-    }
+    let spans = agreement::spans(&agreement::records(s, dir)?);
     /// (σ'H/σ'h label, level mass g, [(P0 MPa, step mass g)]).
     type Level = (String, f64, Vec<(f64, f64)>);
     let mut levels: Vec<Level> = Vec::new();
-    let mut prev = 0.0;
-    for (k, st) in s.schedule.iter().enumerate() {
-        let Some(m) = at_end[k] else { break };
+    for sp in &spans {
+        let st = &s.schedule[sp.k];
         let f = |x: Option<f64>| x.map_or("—".to_string(), |x| format!("{x}"));
         let key = format!("{}/{}", f(st.sigma_h_max_mpa), f(st.sigma_h_min_mpa));
         match levels.last_mut() {
             Some(l) if l.0 == key => {
-                l.1 += m - prev;
-                l.2.push((st.p0_mpa, m - prev));
+                l.1 += sp.mass;
+                l.2.push((st.p0_mpa, sp.mass));
             }
-            _ => levels.push((key, m - prev, vec![(st.p0_mpa, m - prev)])),
+            _ => levels.push((key, sp.mass, vec![(st.p0_mpa, sp.mass)])),
         }
-        prev = m;
     }
     let first = v["onset_load_step"]
         .as_u64()
         .map_or("none".to_string(), |k| format!("load step {k}"));
-    let done: Vec<usize> = per_step.into_iter().filter(|&n| n > 0).collect();
-    let (lo, hi) = (
-        done.iter().min().copied().unwrap_or(0),
-        done.iter().max().copied().unwrap_or(0),
-    );
+    let lo = spans.iter().map(|x| x.iterations).min().unwrap_or(0);
+    let hi = spans.iter().map(|x| x.iterations).max().unwrap_or(0);
     Some(format!(
         "Produced mass per stress level σ'H/σ'h MPa, and in it per P0 step (MPa: g) (paper: onset \
          at σ' = 30 MPa, massive at the last): {}. First produced grain: {first} of {}. Coupling \
@@ -526,19 +522,14 @@ fn sensitivity_line(key: &str, runs: &[(String, PathBuf)]) -> Option<String> {
             .to_string();
         pts.push((value, v["produced_mass_g"].as_f64()?, v));
     }
-    let spread = |p: &[&(String, f64, serde_json::Value)]| {
-        let lo = p.iter().map(|x| x.1).fold(f64::INFINITY, f64::min);
-        let hi = p.iter().map(|x| x.1).fold(0.0, f64::max);
-        (hi - lo) / (0.5 * (hi + lo)).max(1e-12)
-    };
-    let all: Vec<_> = pts.iter().collect();
+    let all: Vec<f64> = pts.iter().map(|x| x.1).collect();
     let masses = pts
         .iter()
         .map(|(k, m, _)| format!("{k}: {m:.3} g"))
         .collect::<Vec<_>>()
         .join(", ");
     let mut line = format!(
-        "Produced mass per value of `{key}`: {masses}; spread (max − min)/mean {:.1} %.",
+        "Produced mass per value of `{key}`: {masses}; spread (max − min)/((max + min)/2) {:.1} %.",
         100.0 * spread(&all)
     );
     // The runs end at different flow times (whole iterations): compare them at the shortest.
@@ -565,9 +556,10 @@ fn sensitivity_line(key: &str, runs: &[(String, PathBuf)]) -> Option<String> {
     }
     match key {
         "flow.k_sanded_darcy" => {
-            let above: Vec<_> = pts
+            let above: Vec<f64> = pts
                 .iter()
                 .filter(|p| p.0.parse::<f64>().is_ok_and(|k| k >= 50.0))
+                .map(|p| p.1)
                 .collect();
             if above.len() >= 2 {
                 let _ = write!(

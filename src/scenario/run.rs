@@ -135,6 +135,9 @@ pub struct Summary {
     pub balls: usize,
     /// Simulated time at which drilling began: breaks before it come from loading.
     pub drill_time_s: Option<f64>,
+    /// Simulated time at which the coupled flow began (`None` for a dry run): breaks before
+    /// it are the dry state ([`preflow_metrics`]).
+    pub flow_start_time_s: Option<f64>,
     /// Wall-clock seconds of the coupled iterations alone (preparation excluded).
     pub flow_wall_time_s: f64,
     /// DEM steps of the coupled iterations; with `flow_wall_time_s`, the flow phase's speed.
@@ -945,6 +948,7 @@ fn summary(
         wall_time_s: wall,
         balls: sim.particles.len(),
         drill_time_s: spec.drill_time,
+        flow_start_time_s: c.map(|c| c.state.flow_start_time),
         flow_wall_time_s: extra.flow_wall_time,
         flow_steps: extra.flow_steps,
         flow_stage_seconds: stages,
@@ -1020,11 +1024,7 @@ fn read_breaks(dir: &Path) -> Result<Vec<BreakPoint>, RunError> {
         mode: String,
     }
     let br: Vec<Br> = read_csv(&dir.join("breaks.csv"))?;
-    let t_drill = std::fs::read_to_string(dir.join("summary.json"))
-        .ok()
-        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-        .and_then(|v| v["drill_time_s"].as_f64())
-        .unwrap_or(0.0);
+    let t_drill = summary_number(dir, "drill_time_s").unwrap_or(0.0);
     Ok(br
         .iter()
         .filter(|b| b.mode != "removal" && b.time_s >= t_drill)
@@ -1120,7 +1120,9 @@ pub fn reanalyse(scn: &Scenario, dir: &Path) -> Result<bool, RunError> {
                 let t: f64 = f[0].parse().map_err(|_| {
                     RunError::Refused(format!("{}: line {}: bad time_s", bp.display(), i + 1))
                 })?;
-                let fields = breakout_break_fields(&metrics(t));
+                // The row was written at the end of its iteration: the breaks of its steps,
+                // not those of the next step, which carry `t` itself.
+                let fields = breakout_break_fields(&metrics(before(dir, t)));
                 let same = fields.split(',').zip(&f[2..8]).all(|(a, b)| {
                     a == *b
                         || matches!((a.parse::<f64>(), b.parse::<f64>()),
@@ -1156,11 +1158,15 @@ fn break_metrics(scn: &Scenario, breaks: &[BreakPoint], upto: f64) -> BreakoutMe
     })
 }
 
-/// Simulated time (s) at which the coupled flow of a run folder began: its first
-/// `series.csv` record (written at the end of the first iteration) less one iteration,
-/// `flow.dem_steps_per_iteration` × that record's Δt. `None` without a flow record (a dry
-/// run, or one stopped before its first iteration ended).
+/// Simulated time (s) at which the coupled flow of a run folder began: `flow_start_time_s`
+/// of its `summary.json`, or for runs of older builds its first `series.csv` record (written
+/// at the end of the first iteration) less one iteration, `flow.dem_steps_per_iteration` ×
+/// that record's Δt (exact to rounding: the iteration runs at one Δt). `None` without a flow
+/// record (a dry run, or one stopped before its first iteration ended).
 pub fn flow_start_time_s(scn: &Scenario, dir: &Path) -> Option<f64> {
+    if let Some(t) = summary_number(dir, "flow_start_time_s") {
+        return Some(t);
+    }
     #[derive(Deserialize)]
     struct Row {
         time_s: f64,
@@ -1171,23 +1177,40 @@ pub fn flow_start_time_s(scn: &Scenario, dir: &Path) -> Option<f64> {
     Some(first.time_s - scn.flow.dem_steps_per_iteration as f64 * first.dt_s)
 }
 
+fn summary_number(dir: &Path, key: &str) -> Option<f64> {
+    let t = std::fs::read_to_string(dir.join("summary.json")).ok()?;
+    serde_json::from_str::<serde_json::Value>(&t).ok()?[key].as_f64()
+}
+
 /// The break-derived metrics of a finished run folder before its flow began: the cracks of
 /// drilling and of the equilibrium cycles after it, which is what the paper's "dry" plastic
 /// thickness measures (§4.3: 3 mm isotropic, 8 mm anisotropic; spec §8.1 S4). The paper
 /// gives these dry figures and says the zone grows once flow starts; the end-of-run metrics of
-/// `summary.json` include that growth. A run without flow records counts every break since
-/// drilling. Ellipse, plastic width and onset are not made here (`None`).
+/// `summary.json` include that growth. A dry run counts every break since drilling; a run
+/// with flow but no flow record is refused. Ellipse, plastic width and onset are not made
+/// here (`None`).
 pub fn preflow_metrics(scn: &Scenario, dir: &Path) -> Result<BreakoutMetrics, RunError> {
-    // A break at the very instant the flow began belongs to the dry state.
-    metrics_upto(
-        scn,
-        dir,
-        flow_start_time_s(scn, dir).unwrap_or(f64::INFINITY),
-    )
+    if !scn.flow.enabled {
+        return metrics_upto(scn, dir, f64::INFINITY);
+    }
+    let t0 = flow_start_time_s(scn, dir).ok_or_else(|| {
+        RunError::Refused(format!(
+            "{}: no flow start time (summary.json or series.csv) for the pre-flow cracks",
+            dir.display()
+        ))
+    })?;
+    metrics_upto(scn, dir, before(dir, t0))
+}
+
+/// A time bound that takes the breaks of the DEM steps before simulated time `t` and none
+/// from the step that starts at `t`: a break is stamped with the time at the start of its
+/// step, so those of the step starting at `t` carry `t` itself. Half the run's Δt below `t`.
+pub fn before(dir: &Path, t: f64) -> f64 {
+    t - 0.5 * summary_number(dir, "dt_s").unwrap_or(0.0)
 }
 
 /// The break-derived metrics of a run folder from the breaks since drilling up to simulated
-/// time `upto` (s), inclusive.
+/// time `upto` (s), inclusive (see [`before`] for a bound at a record's time).
 pub fn metrics_upto(scn: &Scenario, dir: &Path, upto: f64) -> Result<BreakoutMetrics, RunError> {
     Ok(break_metrics(scn, &read_breaks(dir)?, upto))
 }
