@@ -44,6 +44,7 @@ pub fn run(a: ReproduceArgs) -> anyhow::Result<()> {
     if a.report_only {
         let p = sanding::reproduce::write_report(&a.out, a.quick)?;
         println!("{}", p.display());
+        agreement_line(&a.out);
         return Ok(());
     }
     sanding::scenario::run::install_interrupt_handler();
@@ -58,5 +59,15 @@ pub fn run(a: ReproduceArgs) -> anyhow::Result<()> {
     };
     let report = pool.install(|| sanding::reproduce::reproduce(&a.out, &opts))?;
     println!("{}", report.display());
+    agreement_line(&a.out);
     Ok(())
+}
+
+/// The report's agreement counts, on stderr (stdout carries the report's path).
+fn agreement_line(out: &std::path::Path) {
+    let cs = sanding::reproduce::agreement::checks(out);
+    eprintln!(
+        "agreement with the paper: {} (table at the top of the report)",
+        sanding::reproduce::agreement::tally(&cs)
+    );
 }

@@ -209,8 +209,15 @@ fn twc_flow(out: &Path) -> Check {
     let p0 = s.schedule.first().map_or(0.0, |x| x.p0_mpa);
     let (t1, _) = risnes_thickness(&s, p0, TABLE1_STRENGTH);
     let step = s.output.ring_spacing_mm;
+    // The cracks tell the growth too (not the criterion: the paper's Fig. 8 is in stresses).
+    let cracks = match (dry_state(&s, &runs), mean_of(&runs, "failed_zone_depth_mean_mm")) {
+        (Some((_, before, _)), Some(end)) => format!(
+            "; cracks: mean failed-zone depth {before:.2} mm before the flow, {end:.2} mm at its end"
+        ),
+        _ => String::new(),
+    };
     c.ours = format!(
-        "DEM {w:.2} mm with flow against {w0:.2} mm dry; Risnes with P0 {t1:.2} mm (×{:.2})",
+        "DEM {w:.2} mm with flow against {w0:.2} mm dry; Risnes with P0 {t1:.2} mm (×{:.2}){cracks}",
         w / t1
     );
     c.criterion = format!(
@@ -803,22 +810,30 @@ fn sensitivities(out: &Path) -> Vec<Check> {
     vec![dem, k, sph]
 }
 
-/// The agreement table in Markdown, with its counts.
-pub fn section(out: &Path) -> String {
-    let cs = checks(out);
+/// The counts of each verdict, as "11 agree, 5 disagree, 0 not run, 0 without the files
+/// they need".
+pub fn tally(cs: &[Check]) -> String {
     let n = |v: Verdict| cs.iter().filter(|c| c.verdict == v).count();
-    let mut r = format!(
-        "## Agreement with the paper\n\nEach claim the issue lists, our figure and a stated \
-         criterion (computed from the runs below; margins in `sanding::reproduce::agreement`). \
-         **{} agree, {} disagree, {} not run, {} without the files they need.** Block depths \
-         are the paper's dry figures, taken before the flow starts; the step-rate final steps \
-         are compared over the same time from each step's start. A reason is given where the \
-         numbers behind it hold.\n\n| case | paper | sanding | criterion | verdict | why, if \
-         known |\n|---|---|---|---|---|---|\n",
+    format!(
+        "{} agree, {} disagree, {} not run, {} without the files they need",
         n(Verdict::Agrees),
         n(Verdict::Disagrees),
         n(Verdict::NotRun),
         n(Verdict::NoData)
+    )
+}
+
+/// The agreement table in Markdown, with its counts.
+pub fn section(out: &Path) -> String {
+    let cs = checks(out);
+    let mut r = format!(
+        "## Agreement with the paper\n\nEach claim the issue lists, our figure and a stated \
+         criterion (computed from the runs below; margins in `sanding::reproduce::agreement`). \
+         **{}.** Block depths are the paper's dry figures, taken before the flow starts; the step-rate final steps \
+         are compared over the same time from each step's start. A reason is given where the \
+         numbers behind it hold.\n\n| case | paper | sanding | criterion | verdict | why, if \
+         known |\n|---|---|---|---|---|---|\n",
+        tally(&cs)
     );
     for c in &cs {
         let v = match c.verdict {
