@@ -62,6 +62,20 @@ fn compaction_and_bonding() {
     let mut s = generate(&small(0.40, Some(0.3), 7)).unwrap();
     let contacts_before = s.sim.contact_samples().len();
     let k = bond(&mut s, &BondingParams::default()).unwrap();
+    // The log counts the balls without a bond, as a degree count of the bonds gives.
+    let mut degree = vec![0; s.sim.particles.len()];
+    for b in &s.sim.bonds {
+        degree[b.a as usize] += 1;
+        degree[b.b as usize] += 1;
+    }
+    let free = degree.iter().filter(|&&d| d == 0).count();
+    assert_eq!(s.unbonded(f64::INFINITY), (free, degree.len()));
+    assert!(free > 0 && free < degree.len());
+    let line = &s.log.last().unwrap().detail;
+    assert!(
+        line.contains(&format!("{free} of {} balls", degree.len())),
+        "{line}"
+    );
     // Exactly round(0.3 N) of the N contacts (gap tolerance 1e-6 r_min).
     let expected = (0.3 * contacts_before as f64).round() as usize;
     assert!(

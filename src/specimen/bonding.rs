@@ -50,15 +50,18 @@ pub fn bond(spec: &mut Specimen, p: &BondingParams) -> Result<usize, DemError> {
         p.gap_tolerance * rmin,
         &p.material,
     )?;
+    let (free, n) = spec.unbonded(f64::INFINITY);
     spec.record(
         "bonding",
         0,
         t0.elapsed().as_secs_f64(),
         format!(
-            "{k} bonds on {:.1} % of contacts, λ̄ ~ U({}, {})",
+            "{k} bonds on {:.1} % of contacts, λ̄ ~ U({}, {}); {free} of {n} balls ({:.1} %) hold \
+             no bond",
             100.0 * p.fraction,
             p.multiplier_min,
-            p.multiplier_max
+            p.multiplier_max,
+            100.0 * free as f64 / n.max(1) as f64
         ),
     );
     Ok(k)

@@ -111,16 +111,28 @@ pub fn drill(spec: &mut Specimen, p: &DrillParams) -> Result<DrillReport, DemErr
     spec.drilled_mass += mass;
     spec.hole_radius = Some(p.radius);
     let eq = cycle_to_equilibrium(&mut spec.sim, &p.criterion)?;
+    // The balls at the new wall, within two of the largest radii of it: those without a bond
+    // are the first the flow can carry out.
+    let rmax = spec
+        .sim
+        .particles
+        .radius
+        .iter()
+        .cloned()
+        .fold(0.0, f64::max);
+    let (free, wall) = spec.unbonded(p.radius + 2.0 * rmax);
     spec.record(
         "drilling",
         steps + eq.steps,
         t0.elapsed().as_secs_f64(),
         format!(
             "hole of radius {:.2} mm: removed {removed} balls ({:.3} g), {removal_bonds} bonds \
-             logged as removal; re-equilibrated to ratio {:.4}{}",
+             logged as removal; re-equilibrated to ratio {:.4}; within {:.2} mm of the wall \
+             {free} of {wall} balls hold no bond{}",
             p.radius * 1e3,
             mass * 1e3,
             eq.ratio,
+            2e3 * rmax,
             if eq.reached {
                 ""
             } else {

@@ -226,6 +226,26 @@ impl Specimen {
         kept.iter().map(|&k| k as f64).sum::<f64>() / kept.len() as f64
     }
 
+    /// Balls holding no intact bond, among those whose centre lies within `within` (m) of the
+    /// hole axis (`f64::INFINITY`: all balls): (without a bond, counted). Partial bonding (30 %
+    /// of contacts, paper §4.1) leaves many; they have no tensile strength, and the flow washes
+    /// them out where they are exposed.
+    pub fn unbonded(&self, within: f64) -> (usize, usize) {
+        let p = &self.sim.particles;
+        let mut bonded = vec![false; p.len()];
+        for b in self.sim.bonds.iter().filter(|b| b.is_intact()) {
+            bonded[b.a as usize] = true;
+            bonded[b.b as usize] = true;
+        }
+        let near = |i: usize| {
+            let d = glam::DVec2::new(p.pos[i].x, p.pos[i].y) - self.axis;
+            d.length() <= within
+        };
+        let counted: Vec<usize> = (0..p.len()).filter(|&i| near(i)).collect();
+        let n = counted.iter().filter(|&&i| !bonded[i]).count();
+        (n, counted.len())
+    }
+
     /// Remaining physical ball mass (kg).
     pub fn remaining_mass(&self) -> f64 {
         self.sim.particles.total_true_mass()
