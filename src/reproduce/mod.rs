@@ -857,7 +857,7 @@ pub fn report_text(out: &Path, quick_mode: bool) -> String {
             let _ = writeln!(r, "_Not run._\n");
             continue;
         };
-        let _ = writeln!(r, "| run | produced g | pre-flow g | breaks T/S (flow) | cracks σh/σH quadrants (V ratio) | failed-zone depth max mm | depth ratio h/H | plastic width mm | onset s |");
+        let _ = writeln!(r, "| run | produced g | pre-flow g | breaks T/S (flow) | cracks σh/σH quadrants (V ratio) | failed-zone depth max mm (end) | depth ratio h/H (end) | plastic width mm | onset s |");
         let _ = writeln!(r, "|---|---|---|---|---|---|---|---|---|");
         for (label, d) in &runs {
             match summary(d) {
@@ -892,7 +892,14 @@ pub fn report_text(out: &Path, quick_mode: bool) -> String {
             let _ = writeln!(r, "\n{line}");
         }
         if s.specimen.shape == ShapeKind::Box && s.loading.hole_radius_mm > 0.0 {
-            let _ = writeln!(r, "\n{}", kirsch_line(&s));
+            let _ = writeln!(
+                r,
+                "\n{}\n\nThe plastic width column is the radius of the σθ peak of the rings' \
+                 average over all azimuths: around a block's failed zone that average has no \
+                 clear peak (a width at the rings' outer end means none was found), so the \
+                 failed-zone depth is the block's measure.",
+                kirsch_line(&s)
+            );
         }
         if s.sweep.as_ref().is_some_and(|w| w.key == "schedule.p0_mpa") {
             if let Some(line) = p0_series_line(&runs) {
