@@ -659,7 +659,7 @@ fn fraction_line(dir: &Path, runs: &[(String, PathBuf)]) -> Option<String> {
 }
 
 fn summary(dir: &Path) -> Option<serde_json::Value> {
-    serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).ok()?).ok()
+    crate::scenario::run::read_summary(dir)
 }
 
 fn int(v: &serde_json::Value, k: &str) -> String {

@@ -1177,9 +1177,13 @@ pub fn flow_start_time_s(scn: &Scenario, dir: &Path) -> Option<f64> {
     Some(first.time_s - scn.flow.dem_steps_per_iteration as f64 * first.dt_s)
 }
 
+/// A run folder's `summary.json` as JSON, `None` if absent or unreadable.
+pub fn read_summary(dir: &Path) -> Option<serde_json::Value> {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).ok()?).ok()
+}
+
 fn summary_number(dir: &Path, key: &str) -> Option<f64> {
-    let t = std::fs::read_to_string(dir.join("summary.json")).ok()?;
-    serde_json::from_str::<serde_json::Value>(&t).ok()?[key].as_f64()
+    read_summary(dir)?[key].as_f64()
 }
 
 /// The break-derived metrics of a finished run folder before its flow began: the cracks of
