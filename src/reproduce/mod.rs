@@ -354,8 +354,51 @@ fn p0_series_line(runs: &[(String, PathBuf)]) -> Option<String> {
             late.join(", ")
         )
     };
+    // How long each run took to settle (the paper: the steady-state time grows above 10 MPa).
+    let mut rule = (0, 0.0);
+    let mut settle: Vec<(f64, String)> = runs
+        .iter()
+        .filter_map(|(label, d)| {
+            let p0 = label.strip_prefix("p0_mpa=")?;
+            let key: f64 = p0.parse().ok()?;
+            let s = Scenario::from_toml(&std::fs::read_to_string(d.join("scenario.toml")).ok()?)
+                .ok()?;
+            let limit: f64 = s.schedule.iter().map(|st| st.max_time_s).sum();
+            let v = summary(d)?;
+            let its = v["flow_iterations"].as_u64()?;
+            let t0 = crate::scenario::run::flow_start_time_s(&s, d)?;
+            let t = v["simulated_time_s"].as_f64()? - t0;
+            let dt_it = v["dt_s"].as_f64()? * s.flow.dem_steps_per_iteration as f64;
+            rule = (s.flow.steady_iterations, s.flow.steady_mass_tolerance);
+            let text = if t < limit - 0.5 * dt_it {
+                format!(
+                    "{p0} MPa: steady after {its} iterations ({:.1} ms)",
+                    1e3 * t
+                )
+            } else {
+                format!(
+                    "{p0} MPa: not steady in its {:.0} ms ({its} iterations)",
+                    1e3 * limit
+                )
+            };
+            Some((key, text))
+        })
+        .collect();
+    settle.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let settle: Vec<String> = settle.into_iter().map(|x| x.1).collect();
+    let settle = if settle.is_empty() {
+        String::new()
+    } else {
+        format!(
+            " Length of each run (steady: {} iterations in a row each adding at most {} % to \
+             the produced mass, with the blocks unchanged within tolerance): {}.",
+            rule.0,
+            100.0 * rule.1,
+            settle.join(", ")
+        )
+    };
     Some(format!(
-        "Produced mass against P0: {} ({}).{jump}{late}",
+        "Produced mass against P0: {} ({}).{jump}{late}{settle}",
         if rising {
             "rises at every step"
         } else {
