@@ -42,6 +42,9 @@ pub const PAPER_ONSET_MPA: f64 = 30.0;
 /// Below this many iterations (pressure updates) by the common time, a comparison of runs
 /// with different steps per iteration rests on too few to judge convergence.
 pub const FEW_ITERATIONS: usize = 5;
+/// Two runs whose bonds broken in the flow differ by at least this factor failed
+/// differently (one failed zone grew, the other stopped), whatever their sand.
+pub const FAILED_ZONE_RATIO: f64 = 2.0;
 
 /// Whether our figure agrees with the paper's claim.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -690,6 +693,54 @@ fn step_rate(out: &Path) -> Vec<Check> {
     vec![onset, massive, less, zone]
 }
 
+/// What a sensitivity run's flow did to the rock, from its `summary.json`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct FlowFailure {
+    /// Bonds broken during the flow (tension and shear, not the pre-flow ones).
+    breaks: u64,
+    /// The failed zone's greatest depth from the hole wall (mm).
+    depth_mm: f64,
+}
+
+impl FlowFailure {
+    fn read(dir: &Path) -> Option<Self> {
+        let v = summary(dir)?;
+        Some(Self {
+            breaks: v["bonds_broken_tension"].as_u64()? + v["bonds_broken_shear"].as_u64()?,
+            depth_mm: v["failed_zone_depth_max_mm"].as_f64()?,
+        })
+    }
+}
+
+/// Why two runs with different steps per iteration (each: steps, iterations ended by the
+/// common time, end state) disagree, where the figures tell: too few pressure updates to
+/// judge, or failed zones that differ by at least [`FAILED_ZONE_RATIO`] in bonds broken,
+/// which is the rock failing differently, not the coupling interval changing the sand
+/// from one failed zone.
+fn dem_steps_why(
+    (na, ia, fa): (u64, usize, Option<FlowFailure>),
+    (nb, ib, fb): (u64, usize, Option<FlowFailure>),
+) -> Option<String> {
+    if ia.min(ib) < FEW_ITERATIONS {
+        return Some(format!(
+            "not known; by then the {na}-step run had ended {ia} iterations (pressure \
+             updates) and the {nb}-step run {ib}, too few to judge convergence"
+        ));
+    }
+    let (fa, fb) = (fa?, fb?);
+    let (lo, hi) = (fa.breaks.min(fb.breaks), fa.breaks.max(fb.breaks));
+    (hi as f64 >= FAILED_ZONE_RATIO * lo as f64 && hi > 0).then(|| {
+        format!(
+            "the failed zones differ, not only the sand from them: the {na}-step run broke {} \
+             bonds in the flow (failed zone at most {:.1} mm deep) and the {nb}-step run {} \
+             ({:.1} mm). Likely whether progressive failure sets in at this load, which one \
+             seed per value cannot separate from the coupling interval (several seeds per \
+             value would)",
+            fa.breaks, fa.depth_mm, fb.breaks, fb.depth_mm
+        )
+    })
+}
+
 fn sensitivities(out: &Path) -> Vec<Check> {
     let mut dem = check(
         "sens-dem-steps",
@@ -713,22 +764,23 @@ fn sensitivities(out: &Path) -> Vec<Check> {
             .filter_map(|c| c.1.last().map(|p| p.0))
             .reduce(f64::min)
             .unwrap_or(0.0);
-        // (steps per iteration, mass g at t, iterations ended by t).
-        let mut by_n: Vec<(u64, f64, usize)> = curves
+        // (steps per iteration, mass g at t, iterations ended by t, the run's end state).
+        let mut by_n: Vec<(u64, f64, usize, Option<FlowFailure>)> = curves
             .iter()
             .filter_map(|(l, pts)| {
                 let n = l.split(" = ").nth(1)?.parse().ok()?;
                 let done = pts.iter().filter(|p| p.0 <= t * (1.0 + 1e-9)).count();
-                Some((n, value_at(pts, t), done))
+                let dir = &runs.iter().find(|(r, _)| r.replace('=', " = ") == *l)?.1;
+                Some((n, value_at(pts, t), done, FlowFailure::read(dir)))
             })
             .collect();
         by_n.sort_by_key(|x| x.0);
-        if let [.., (na, a, ia), (nb, b, ib)] = by_n[..] {
+        if let [.., (na, a, ia, fa), (nb, b, ib, fb)] = by_n[..] {
             dem.ours = format!(
                 "at the common flow time {:.2} ms: {}; {na} against {nb} differ by {:.0} %{}",
                 1e3 * t,
                 by_n.iter()
-                    .map(|(l, x, _)| format!("{l}: {x:.3} g"))
+                    .map(|(l, x, _, _)| format!("{l}: {x:.3} g"))
                     .collect::<Vec<_>>()
                     .join(", "),
                 100.0 * spread(&[a, b]),
@@ -739,12 +791,7 @@ fn sensitivities(out: &Path) -> Vec<Check> {
                 100.0 * SPREAD_SAME
             );
             dem.decide(spread(&[a, b]) <= SPREAD_SAME, || {
-                (ia.min(ib) < FEW_ITERATIONS).then(|| {
-                    format!(
-                        "not known; by then the {na}-step run had ended {ia} iterations (pressure \
-                         updates) and the {nb}-step run {ib}, too few to judge convergence"
-                    )
-                })
+                dem_steps_why((na, ia, fa), (nb, ib, fb))
             });
         }
     }
@@ -933,6 +980,22 @@ mod tests {
             .map(|t| t["peak_stress_mpa"].as_f64().unwrap())
             .collect();
         assert!(peaks.len() >= 2 && peaks.iter().all(|&p| p >= u) && u > 0.0);
+    }
+
+    /// The reason given when the two largest steps per iteration disagree: too few
+    /// iterations first, then failed zones that differ by the break ratio, else none.
+    #[test]
+    fn why_the_steps_per_iteration_disagree() {
+        let f = |breaks, depth_mm| Some(FlowFailure { breaks, depth_mm });
+        let few = dem_steps_why((10000, 3, f(10, 2.0)), (20000, 1, f(200, 9.0))).unwrap();
+        assert!(few.contains("too few") && few.contains("ended 3 iterations"));
+        let zone = dem_steps_why((10000, 34, f(256, 7.9)), (20000, 17, f(2196, 18.5))).unwrap();
+        assert!(zone.contains("broke 256 bonds") && zone.contains("run 2196 (18.5 mm)"));
+        // At the ratio it counts, just below it does not; a missing summary gives no reason.
+        assert!(dem_steps_why((1, 5, f(100, 1.0)), (2, 5, f(200, 1.0))).is_some());
+        assert!(dem_steps_why((1, 5, f(101, 1.0)), (2, 5, f(200, 1.0))).is_none());
+        assert!(dem_steps_why((1, 5, f(0, 0.0)), (2, 5, f(0, 0.0))).is_none());
+        assert!(dem_steps_why((1, 5, None), (2, 5, f(200, 1.0))).is_none());
     }
 
     /// The factor-of-2 rule is inclusive at both ends and refuses a zero or undefined ratio.
