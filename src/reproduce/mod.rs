@@ -156,6 +156,14 @@ pub fn reproduce(out: &Path, o: &ReproduceOptions) -> Result<PathBuf, RunError> 
         }
         let state = case_state(&dir, &s);
         if state == CaseState::Done {
+            // Its runs finished before this call (`sanding run` or `resume`, one at a time):
+            // the time is theirs.
+            if !dir.join("run_time_s.txt").exists() {
+                let _ = std::fs::write(
+                    dir.join("run_time_s.txt"),
+                    format!("{:.1}\n", runs_wall_time(&dir)),
+                );
+            }
             continue;
         }
         if state == CaseState::Other && dir.exists() {
@@ -189,11 +197,7 @@ pub fn reproduce(out: &Path, o: &ReproduceOptions) -> Result<PathBuf, RunError> 
         // The run's own wall time (kept across an interruption by the checkpoint) when the
         // case was resumed; otherwise this call's, which includes writing its outputs.
         let seconds = if state == CaseState::Interrupted {
-            sub_runs(&dir)
-                .iter()
-                .chain(std::iter::once(&dir))
-                .filter_map(|d| summary(d)?.get("wall_time_s")?.as_f64())
-                .sum()
+            runs_wall_time(&dir)
         } else {
             t.elapsed().as_secs_f64()
         };
@@ -290,6 +294,17 @@ fn sub_runs(dir: &Path) -> Vec<PathBuf> {
         .unwrap_or_default();
     subs.sort();
     subs
+}
+
+/// The wall time of case folder `dir` from its runs' own `summary.json` (`wall_time_s`,
+/// which a checkpoint carries across an interruption): the run's, or the sum over a
+/// sweep's runs.
+fn runs_wall_time(dir: &Path) -> f64 {
+    sub_runs(dir)
+        .iter()
+        .chain(std::iter::once(&dir.to_path_buf()))
+        .filter_map(|d| summary(d)?.get("wall_time_s")?.as_f64())
+        .sum()
 }
 
 fn sweep_done(dir: &Path) -> bool {
@@ -1103,6 +1118,33 @@ mod tests {
         assert_eq!(case_state(&d, &sweep), CaseState::Other, "no run started");
         write(d.join("p0_mpa=0.1").join("checkpoint.bin"), "x");
         assert_eq!(case_state(&d, &sweep), CaseState::Interrupted);
+        let _ = std::fs::remove_dir_all(&root);
+    }
+
+    /// A case's run time from its runs' own summaries: a single run's, a sweep's sum, and
+    /// nothing counted from a run that has not finished.
+    #[test]
+    fn run_time_is_the_runs_own_wall_time() {
+        let root = std::env::temp_dir().join(format!("sanding-repro-time-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        let write = |p: PathBuf, t: &str| {
+            std::fs::create_dir_all(p.parent().unwrap()).unwrap();
+            std::fs::write(p, t).unwrap();
+        };
+        let single = root.join("single");
+        write(single.join("summary.json"), r#"{"wall_time_s": 12.5}"#);
+        assert_eq!(runs_wall_time(&single), 12.5);
+        let sweep = root.join("sweep");
+        write(
+            sweep.join("a").join("summary.json"),
+            r#"{"wall_time_s": 100.25}"#,
+        );
+        write(
+            sweep.join("b").join("summary.json"),
+            r#"{"wall_time_s": 3.5}"#,
+        );
+        write(sweep.join("c").join("checkpoint.bin"), "x");
+        assert_eq!(runs_wall_time(&sweep), 103.75);
         let _ = std::fs::remove_dir_all(&root);
     }
 }
