@@ -406,11 +406,10 @@ fn pressure_series(out: &Path) -> Vec<Check> {
         // Whether the 10 and 15 MPa runs still produced in their last iteration.
         let still: Vec<String> = sweep_curves(&runs)
             .iter()
-            .filter(|(l, _)| l.ends_with(" = 10.0") || l.ends_with(" = 15.0"))
-            .filter_map(|(l, p)| {
-                let n = p.len();
-                (n >= 2 && p[n - 1].1 > p[n - 2].1)
-                    .then(|| l.split(" = ").nth(1).unwrap_or(l).to_string())
+            .filter(|c| c.value == "10.0" || c.value == "15.0")
+            .filter_map(|c| {
+                let (p, n) = (&c.points, c.points.len());
+                (n >= 2 && p[n - 1].1 > p[n - 2].1).then(|| c.value.clone())
             })
             .collect();
         let full = fraction(&out.join(name)).map(|f| f.1);
@@ -761,17 +760,16 @@ fn sensitivities(out: &Path) -> Vec<Check> {
         let curves = sweep_curves(&runs);
         let t = curves
             .iter()
-            .filter_map(|c| c.1.last().map(|p| p.0))
+            .filter_map(|c| c.points.last().map(|p| p.0))
             .reduce(f64::min)
             .unwrap_or(0.0);
         // (steps per iteration, mass g at t, iterations ended by t, the run's end state).
         let mut by_n: Vec<(u64, f64, usize, Option<FlowFailure>)> = curves
             .iter()
-            .filter_map(|(l, pts)| {
-                let n = l.split(" = ").nth(1)?.parse().ok()?;
-                let done = pts.iter().filter(|p| p.0 <= t * (1.0 + 1e-9)).count();
-                let dir = &runs.iter().find(|(r, _)| r.replace('=', " = ") == *l)?.1;
-                Some((n, value_at(pts, t), done, FlowFailure::read(dir)))
+            .filter_map(|c| {
+                let n = c.value.parse().ok()?;
+                let done = c.points.iter().filter(|p| p.0 <= t * (1.0 + 1e-9)).count();
+                Some((n, value_at(&c.points, t), done, FlowFailure::read(&c.dir)))
             })
             .collect();
         by_n.sort_by_key(|x| x.0);

@@ -349,15 +349,15 @@ fn p0_series_line(runs: &[(String, PathBuf)]) -> Option<String> {
     // Whether sanding has stopped: the mass produced in the second half of each run.
     let late: Vec<String> = sweep_curves(runs)
         .iter()
-        .filter_map(|(label, pts)| {
-            let (t_end, m_end) = *pts.last()?;
-            let m_half = pts
+        .filter_map(|c| {
+            let (t_end, m_end) = *c.points.last()?;
+            let m_half = c
+                .points
                 .iter()
                 .take_while(|p| p.0 <= 0.5 * t_end)
                 .last()
                 .map_or(0.0, |p| p.1);
-            let p0 = label.split(" = ").nth(1)?;
-            Some(format!("{p0} MPa: {:.3} g", m_end - m_half))
+            Some(format!("{} MPa: {:.3} g", c.value, m_end - m_half))
         })
         .collect();
     let late = if late.is_empty() {
@@ -499,10 +499,22 @@ fn onset_line(s: &Scenario, dir: &Path) -> Option<String> {
     ))
 }
 
-/// Cumulative produced sand against flow time for each finished run of a sweep:
-/// (label, [(flow time s, mass g)]). Flow time starts at the first iteration's start (its
-/// end time less `dem_steps_per_iteration` × its Δt), so runs with different Δt line up.
-fn sweep_curves(runs: &[(String, PathBuf)]) -> Vec<(String, Vec<(f64, f64)>)> {
+/// One finished run of a sweep: its cumulative produced sand against flow time.
+pub(crate) struct SweepCurve {
+    /// The swept value as in the run's folder name (`k_sanded_darcy=50.0` → `50.0`).
+    pub value: String,
+    /// The legend label, `key = value`.
+    pub label: String,
+    /// The run's folder.
+    pub dir: PathBuf,
+    /// (flow time s, produced mass g) per record of `series.csv`.
+    pub points: Vec<(f64, f64)>,
+}
+
+/// Cumulative produced sand against flow time for each finished run of a sweep. Flow time
+/// starts at the first iteration's start (its end time less `dem_steps_per_iteration` × its
+/// Δt), so runs with different Δt line up.
+pub(crate) fn sweep_curves(runs: &[(String, PathBuf)]) -> Vec<SweepCurve> {
     #[derive(serde::Deserialize)]
     struct Row {
         time_s: f64,
@@ -524,11 +536,18 @@ fn sweep_curves(runs: &[(String, PathBuf)]) -> Vec<(String, Vec<(f64, f64)>)> {
         else {
             continue;
         };
-        let pts = rows
-            .iter()
-            .map(|r| (r.time_s - t0, r.produced_mass_g))
-            .collect();
-        out.push((label.replace('=', " = "), pts));
+        out.push(SweepCurve {
+            value: label
+                .split_once('=')
+                .map_or(label.as_str(), |x| x.1)
+                .to_string(),
+            label: label.replace('=', " = "),
+            dir: d.clone(),
+            points: rows
+                .iter()
+                .map(|r| (r.time_s - t0, r.produced_mass_g))
+                .collect(),
+        });
     }
     out
 }
@@ -557,7 +576,7 @@ pub fn sweep_figures(out: &Path) -> Result<Vec<PathBuf>, RunError> {
             continue;
         }
         let f = SweepSandFigure {
-            runs: curves,
+            runs: curves.into_iter().map(|c| (c.label, c.points)).collect(),
             title: format!(
                 "{name} ({fig}): sand per {}",
                 w.key.rsplit('.').next().unwrap_or(&w.key)
@@ -594,20 +613,15 @@ fn sensitivity_line(key: &str, runs: &[(String, PathBuf)]) -> Option<String> {
     let curves = sweep_curves(runs);
     if let Some(t) = curves
         .iter()
-        .filter_map(|c| c.1.last().map(|p| p.0))
+        .filter_map(|c| c.points.last().map(|p| p.0))
         .reduce(f64::min)
     {
-        let at = |pts: &[(f64, f64)]| value_at(pts, t);
         let _ = write!(
             line,
             " At the common flow time {t:.5} s (the shortest run's end; linear between records): {}.",
             curves
                 .iter()
-                .map(|(k, pts)| format!(
-                    "{}: {:.3} g",
-                    k.split(" = ").nth(1).unwrap_or(k),
-                    at(pts)
-                ))
+                .map(|c| format!("{}: {:.3} g", c.value, value_at(&c.points, t)))
                 .collect::<Vec<_>>()
                 .join(", ")
         );
