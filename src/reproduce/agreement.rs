@@ -726,16 +726,35 @@ fn dem_steps_why(
              updates) and the {nb}-step run {ib}, too few to judge convergence"
         ));
     }
-    let (fa, fb) = (fa?, fb?);
-    let (lo, hi) = (fa.breaks.min(fb.breaks), fa.breaks.max(fb.breaks));
-    (hi as f64 >= FAILED_ZONE_RATIO * lo as f64 && hi > 0).then(|| {
+    failed_zones_differ(
+        &[
+            (format!("the {na}-step run"), fa),
+            (format!("the {nb}-step run"), fb),
+        ],
+        "the coupling interval",
+    )
+}
+
+/// Why the runs of a sensitivity study (each: "the … run", end state, in the sweep's order)
+/// disagree when the rock failed differently: the runs with the fewest and the most bonds
+/// broken in the flow differ by at least [`FAILED_ZONE_RATIO`]. `None` when they do not, or
+/// when a run's summary lacks the figures.
+fn failed_zones_differ(runs: &[(String, Option<FlowFailure>)], parameter: &str) -> Option<String> {
+    let states: Vec<(usize, FlowFailure)> = runs
+        .iter()
+        .enumerate()
+        .map(|(i, r)| Some((i, r.1?)))
+        .collect::<Option<_>>()?;
+    let lo = states.iter().min_by_key(|x| x.1.breaks)?;
+    let hi = states.iter().max_by_key(|x| x.1.breaks)?;
+    let (a, b) = if lo.0 < hi.0 { (lo, hi) } else { (hi, lo) };
+    (hi.1.breaks as f64 >= FAILED_ZONE_RATIO * lo.1.breaks as f64 && hi.1.breaks > 0).then(|| {
         format!(
-            "the failed zones differ, not only the sand from them: the {na}-step run broke {} \
-             bonds in the flow (failed zone at most {:.1} mm deep) and the {nb}-step run {} \
-             ({:.1} mm). Likely whether progressive failure sets in at this load, which one \
-             seed per value cannot separate from the coupling interval (several seeds per \
-             value would)",
-            fa.breaks, fa.depth_mm, fb.breaks, fb.depth_mm
+            "the failed zones differ, not only the sand from them: {} broke {} bonds in the \
+             flow (failed zone at most {:.1} mm deep) and {} {} ({:.1} mm). Likely whether \
+             progressive failure sets in at this load, which one seed per value cannot \
+             separate from {parameter} (several seeds per value would)",
+            runs[a.0].0, a.1.breaks, a.1.depth_mm, runs[b.0].0, b.1.breaks, b.1.depth_mm
         )
     })
 }
@@ -794,15 +813,21 @@ fn sensitivities(out: &Path) -> Vec<Check> {
         }
     }
     if let Some((_, runs)) = finished(out, "sens-k-sanded") {
-        let mut pts: Vec<(f64, f64)> = runs
+        // (k D, mass g, end state) per run, by k.
+        let mut pts: Vec<(f64, f64, Option<FlowFailure>)> = runs
             .iter()
             .filter_map(|(l, d)| {
                 let k: f64 = l.split_once('=')?.1.parse().ok()?;
-                Some((k, summary(d)?["produced_mass_g"].as_f64()?))
+                Some((
+                    k,
+                    summary(d)?["produced_mass_g"].as_f64()?,
+                    FlowFailure::read(d),
+                ))
             })
             .collect();
         pts.sort_by(|a, b| a.0.total_cmp(&b.0));
-        let above: Vec<f64> = pts.iter().filter(|p| p.0 >= 50.0).map(|p| p.1).collect();
+        let high: Vec<_> = pts.iter().filter(|p| p.0 >= 50.0).collect();
+        let above: Vec<f64> = high.iter().map(|p| p.1).collect();
         let all: Vec<f64> = pts.iter().map(|p| p.1).collect();
         if above.len() >= 2 {
             k.ours = format!(
@@ -814,7 +839,13 @@ fn sensitivities(out: &Path) -> Vec<Check> {
                 fraction_note(out, "sens-k-sanded")
             );
             k.criterion = format!("spread ≤ {:.0} % for k ≥ 50 D", 100.0 * SPREAD_SAME);
-            k.decide(spread(&above) <= SPREAD_SAME, || None);
+            k.decide(spread(&above) <= SPREAD_SAME, || {
+                let states: Vec<(String, Option<FlowFailure>)> = high
+                    .iter()
+                    .map(|p| (format!("the {} D run", p.0), p.2))
+                    .collect();
+                failed_zones_differ(&states, "the sanded-zone permeability")
+            });
         }
     }
     if let Some((_, runs)) = finished(out, "sens-sphere-size") {
@@ -994,6 +1025,34 @@ mod tests {
         assert!(dem_steps_why((1, 5, f(101, 1.0)), (2, 5, f(200, 1.0))).is_none());
         assert!(dem_steps_why((1, 5, f(0, 0.0)), (2, 5, f(0, 0.0))).is_none());
         assert!(dem_steps_why((1, 5, None), (2, 5, f(200, 1.0))).is_none());
+    }
+
+    /// Over several runs the fewest and the most breaks are compared, named in the sweep's
+    /// order whichever has more.
+    #[test]
+    fn failed_zones_of_several_runs() {
+        let f = |breaks, depth_mm| Some(FlowFailure { breaks, depth_mm });
+        let runs = |b: [u64; 3]| -> Vec<(String, Option<FlowFailure>)> {
+            ["50", "100", "200"]
+                .iter()
+                .zip(b)
+                .map(|(k, n)| (format!("the {k} D run"), f(n, n as f64 / 100.0)))
+                .collect()
+        };
+        let why = failed_zones_differ(&runs([2000, 600, 900]), "k").unwrap();
+        assert!(
+            why.contains("the 50 D run broke 2000 bonds")
+                && why.contains("the 100 D run 600 (6.0 mm)"),
+            "{why}"
+        );
+        assert!(
+            why.ends_with("separate from k (several seeds per value would)"),
+            "{why}"
+        );
+        assert!(failed_zones_differ(&runs([600, 1100, 900]), "k").is_none());
+        let mut missing = runs([600, 5000, 900]);
+        missing[1].1 = None;
+        assert!(failed_zones_differ(&missing, "k").is_none());
     }
 
     /// The factor-of-2 rule is inclusive at both ends and refuses a zero or undefined ratio.
