@@ -751,9 +751,9 @@ fn failed_zones_differ(runs: &[(String, Option<FlowFailure>)], parameter: &str) 
     (hi.1.breaks as f64 >= FAILED_ZONE_RATIO * lo.1.breaks as f64 && hi.1.breaks > 0).then(|| {
         format!(
             "the failed zones differ, not only the sand from them: {} broke {} bonds in the \
-             flow (failed zone at most {:.1} mm deep) and {} {} ({:.1} mm). Likely whether \
-             progressive failure sets in at this load, which one seed per value cannot \
-             separate from {parameter} (several seeds per value would)",
+             flow (failed zone at most {:.1} mm deep) and {} {} ({:.1} mm). Likely how far \
+             failure spreads at this load, which one seed per value cannot separate from \
+             {parameter} (several seeds per value would)",
             runs[a.0].0, a.1.breaks, a.1.depth_mm, runs[b.0].0, b.1.breaks, b.1.depth_mm
         )
     })
