@@ -1028,24 +1028,30 @@ pub fn report_text(out: &Path, quick_mode: bool) -> String {
                 }
             );
         }
-        let figs = if runs.len() == 1 {
-            dir.join("figures")
+        // The figures of the run, or of each run of a sweep.
+        let links = |d: &Path| {
+            let rel = |f: &str| {
+                d.join("figures")
+                    .join(f)
+                    .strip_prefix(out)
+                    .map(|p| p.display().to_string())
+                    .unwrap_or_default()
+            };
+            format!(
+                "[sand]({}) · [cracks]({}) · [rings]({})",
+                rel("sand.png"),
+                rel("cracks.png"),
+                rel("rings.png")
+            )
+        };
+        if runs.len() == 1 {
+            let _ = writeln!(r, "\nFigures: {}", links(&dir));
         } else {
-            runs[0].1.join("figures")
-        };
-        let rel = |f: &str| {
-            figs.join(f)
-                .strip_prefix(out)
-                .map(|p| p.display().to_string())
-                .unwrap_or_default()
-        };
-        let _ = writeln!(
-            r,
-            "\nFigures: [sand]({}) · [cracks]({}) · [rings]({})",
-            rel("sand.png"),
-            rel("cracks.png"),
-            rel("rings.png")
-        );
+            let _ = writeln!(r, "\nFigures of each run:\n");
+            for (label, d) in runs.iter().filter(|(_, d)| d.join("summary.json").exists()) {
+                let _ = writeln!(r, "- {label}: {}", links(d));
+            }
+        }
         if dir.join("sand-sweep.png").exists() {
             let _ = writeln!(
                 r,
