@@ -102,6 +102,17 @@ fn quick_v_shape_along_sigma_h_only_when_anisotropic() {
     // The report's agreement table reads the same runs with the same margins.
     let report = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(report.contains("## Agreement with the paper"));
+    // Every file the report links is there, and a sweep links each run's figures.
+    for link in report
+        .split("](")
+        .skip(1)
+        .filter_map(|s| s.split(')').next())
+    {
+        if !link.starts_with('#') && !link.starts_with("http") {
+            assert!(out.join(link).is_file(), "report.md links a missing {link}");
+        }
+    }
+    assert!(report.contains("(block-aniso/seed=2/figures/cracks.png)"));
     let shapes: Vec<Verdict> = checks(&out)
         .into_iter()
         .filter(|c| c.paper.contains("V-shaped") || c.paper.contains("uniform circular"))
