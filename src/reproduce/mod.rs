@@ -159,10 +159,8 @@ pub fn reproduce(out: &Path, o: &ReproduceOptions) -> Result<PathBuf, RunError> 
             // Its runs finished before this call (`sanding run` or `resume`, one at a time):
             // the time is theirs.
             if !dir.join("run_time_s.txt").exists() {
-                let _ = std::fs::write(
-                    dir.join("run_time_s.txt"),
-                    format!("{:.1}\n", runs_wall_time(&dir)),
-                );
+                let seconds = runs_wall_time(&dir);
+                write_case_file(&dir.join("run_time_s.txt"), &format!("{seconds:.1}\n"))?;
             }
             continue;
         }
@@ -201,15 +199,21 @@ pub fn reproduce(out: &Path, o: &ReproduceOptions) -> Result<PathBuf, RunError> 
         } else {
             t.elapsed().as_secs_f64()
         };
-        let _ = std::fs::write(dir.join("run_time_s.txt"), format!("{seconds:.1}\n"));
+        write_case_file(&dir.join("run_time_s.txt"), &format!("{seconds:.1}\n"))?;
         if let Some(f) = o.fraction.filter(|&f| f < 1.0) {
-            let _ = std::fs::write(
-                dir.join("fraction.json"),
-                format!("{{\"fraction\": {f}, \"full_time_s\": {full_time}}}\n"),
-            );
+            write_case_file(
+                &dir.join("fraction.json"),
+                &format!("{{\"fraction\": {f}, \"full_time_s\": {full_time}}}\n"),
+            )?;
         }
     }
     write_report(out, o.quick)
+}
+
+/// Writes one of a case's small record files (`run_time_s.txt`, `fraction.json`) atomically.
+fn write_case_file(path: &Path, text: &str) -> Result<(), RunError> {
+    crate::fsutil::write_atomic(path, text.as_bytes())
+        .map_err(|e| RunError::Refused(format!("{}: {e}", path.display())))
 }
 
 /// What `sanding reproduce` finds in a case's folder.
