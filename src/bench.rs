@@ -1,4 +1,4 @@
-//! The stepping benchmark behind `sanding bench` (issue 2 and 7): steady stepping of a
+//! The stepping benchmark behind `sanding bench`: steady stepping of a
 //! dense packing, without and with parallel bonds, timed per stage.
 
 use std::io::{BufRead, BufReader, Read};
@@ -19,8 +19,8 @@ pub enum BenchModel {
     /// Table 2 micro-properties (PFC4 stiffness from E_c = 7 GPa, μ = 1.5), time step from
     /// the critical step.
     Table2,
-    /// The shared LIGGGHTS input's model: kn = 1e6 N/m, kt = 0.5e6 N/m, μ = 0.5, walls
-    /// kn = 1e6 N/m, Δt = 1e-7 s. Use it on the shared packing, whose overlaps are large.
+    /// the benchmark LIGGGHTS input (`bench/`)'s model: kn = 1e6 N/m, kt = 0.5e6 N/m, μ = 0.5, walls
+    /// kn = 1e6 N/m, Δt = 1e-7 s. Use it on the benchmark packing (`bench/`), whose overlaps are large.
     Liggghts,
 }
 
@@ -121,7 +121,7 @@ pub struct Tiled {
     pub bounds: (DVec3, DVec3),
 }
 
-/// A packing scaled for the cost-against-size curve (issue 7): along each axis a whole
+/// A packing scaled for the cost-against-size curve: along each axis a whole
 /// factor `n` ≥ 1 puts `n` copies of the packing side by side, a factor in (0, 1) keeps the
 /// balls wholly inside the first fraction of the box. `bounds` is the packing's wall box;
 /// copies are spaced by the extent of the balls themselves (which may reach past the walls
@@ -290,7 +290,7 @@ pub fn run_case(
     })
 }
 
-/// What a LIGGGHTS run of the shared input measured.
+/// What a LIGGGHTS run of the benchmark input measured.
 #[derive(Clone, Debug, Serialize)]
 pub struct LiggghtsResult {
     pub code: String,
@@ -319,7 +319,7 @@ pub const LIGGGHTS_HINT: &str = "LIGGGHTS is not installed (no `liggghts` and `m
 install it with `apt-get install -y liggghts` (Debian/Ubuntu, LIGGGHTS-PUBLIC 3.8) to get the \
 side-by-side figure";
 
-/// The LIGGGHTS data file and input of the shared benchmark scaled as [`tile_packing`]
+/// The LIGGGHTS data file and input of the benchmark scaled as [`tile_packing`]
 /// scales the packing (`sanding bench --tile ... --liggghts`): the atoms (`id type diameter
 /// density x y z`) copied or cropped the same way, the box and every wall plane that stood at
 /// the old upper bound moved to the new one.
@@ -402,10 +402,10 @@ fn tile_liggghts(data: &str, input: &str, f: [f64; 3]) -> Result<(String, String
     Ok((out, script))
 }
 
-/// Runs LIGGGHTS on the shared benchmark input (`dir` holds `liggghts-bench.in` and
-/// `bench_liggghts.data.gz`, as `../shared/bench/` does) with `ranks` MPI ranks, `warmup`
-/// untimed and `steps` timed steps, in a temporary folder that is removed afterwards. This is
-/// what `run-liggghts.sh` does, from Rust. `Ok(None)` when LIGGGHTS is not installed.
+/// Runs LIGGGHTS on the benchmark input (`dir` holds `liggghts-bench.in` and
+/// `bench_liggghts.data.gz`, as the repository's `bench/` does) with `ranks` MPI ranks, `warmup`
+/// untimed and `steps` timed steps, in a temporary folder that is removed afterwards.
+/// `Ok(None)` when LIGGGHTS is not installed.
 pub fn run_liggghts(
     dir: &Path,
     ranks: usize,

@@ -3,11 +3,31 @@
 //! A 3D bonded-particle Discrete Element Method (DEM) coupled two ways to a Darcy
 //! fluid-flow model, for simulating sand production around boreholes.
 //!
-//! The physics follows the paper in `shared/paper/sand-production-dem.txt` as made
-//! implementable by `shared/spec/physics.md` (cited below as "spec §N").
+//! The physics follows the paper *"A new approach to DEM simulation of sand production"*;
+//! `docs/physics.md` states every law the code implements, with the paper's equation
+//! numbers and the choices made where the paper is silent (cited as "docs/physics.md §N").
+//! `docs/architecture.md` says where each law lives and how to extend the code.
 //!
-//! Data flows one way: scenario → specimen → [`dem`] ⇄ coupling ⇄ [`flow`] → output.
-//! [`dem`] knows nothing above it; [`analytical`] stands alone.
+//! ## Module map
+//!
+//! | module | holds |
+//! |---|---|
+//! | [`dem`] | the engine: balls, cell list, contacts, parallel bonds, walls and servo, damping, time step, the one `step()` |
+//! | [`specimen`] | synthetic rock: radius-expansion generation, compaction, bonding, drilling |
+//! | [`measure`] | measurement spheres: porosity, stress, strain rate, coordination |
+//! | [`flow`] | the cylindrical grid, the Darcy solve, shape functions, seepage force, permeability update |
+//! | [`coupling`] | DEM steps per flow iteration, production of sand, steady state |
+//! | [`analytical`] | Risnes et al. (1982) and Kirsch reference solutions |
+//! | [`lab`] | the virtual laboratory: UCS, triaxial, envelope, calibration |
+//! | [`scenario`] | the TOML scenario schema, presets, validation, the run driver, the specimen cache |
+//! | [`output`] | CSV tables, VTK for ParaView, figures, breakout metrics |
+//! | [`reproduce`] | the paper's cases and the report |
+//! | [`bench`] | the stepping benchmark of `sanding bench` |
+//! | [`fsutil`], [`units`] | atomic writes; unit conversions |
+//!
+//! Data flows one way: [`scenario`] → [`specimen`] → [`dem`] ⇄ [`coupling`] ⇄ [`flow`] →
+//! [`output`]. [`dem`] knows nothing above it; [`analytical`] stands alone; the command
+//! line (`src/cli/`) parses, calls the library and prints.
 
 pub mod analytical;
 pub mod bench;

@@ -1,5 +1,5 @@
 //! Unit conversions. Inside the code everything is SI (m, kg, s, N, Pa); inputs and
-//! reports use the units people use (mm, MPa, GPa, Darcy, cP, cm³/s). Spec "Conventions".
+//! reports use the units people use (mm, MPa, GPa, Darcy, cP, cm³/s). Conventions: docs/physics.md §0.
 
 /// One Darcy in m².
 pub const DARCY: f64 = 9.869233e-13;

@@ -1,6 +1,6 @@
-//! Verification of the analytical solutions (issue 3; spec §7, §10.4–10.5). Every check is
+//! Verification of the analytical solutions (docs/physics.md §7, §10.4–10.5). Every check is
 //! against a closed form, an independent computation (finite differences, equilibrium,
-//! Darcy's law) or the spec's table, whose values came from independent scripts.
+//! Darcy's law) or the tables of docs/physics.md §7, whose values came from independent scripts.
 use sanding::analytical::{
     infinite_medium_no_flow, AnalyticalError, KirschInput, MohrCoulomb, OuterStress, RisnesInput,
     RisnesSolution,
@@ -163,7 +163,7 @@ fn infinite_medium_no_flow_closed_form() {
         ..Default::default()
     };
     let s = solve(&inp);
-    // Closed form written out here independently of the library (spec §7.1).
+    // Closed form written out here independently of the library (docs/physics.md §7.1).
     let phi = inp.friction_angle;
     let n = (1.0 + phi.sin()) / (1.0 - phi.sin());
     let gamma = n - 1.0;
@@ -174,13 +174,13 @@ fn infinite_medium_no_flow_closed_form() {
     assert!(rel(s.sigma_rc, src) < 1e-5);
     let (rc2, src2) = infinite_medium_no_flow(inp.sigma, inp.strength(), inp.ri);
     assert!(rel(rc2, rc) < 1e-12 && rel(src2, src) < 1e-12);
-    // Spec §7.1: 10.550 mm for Ro → ∞.
+    // docs/physics.md §7.1: 10.550 mm for Ro → ∞.
     assert!(rel(s.rc / MM, 10.550) < 1e-3);
 }
 
 #[test]
 fn spec_table_effective_outer_stress() {
-    // Spec §7.1 reference table (σ'_0 = 60 MPa, Table 1): P0, Rc, q, σ_rc, σ_θ(Rc).
+    // docs/physics.md §7.1 reference table (σ'_0 = 60 MPa, Table 1): P0, Rc, q, σ_rc, σ_θ(Rc).
     let rows = [
         (0.0, 10.575, 0.0, 13.74, 107.9),
         (0.5, 10.601, 12.12, 13.89, 108.5),
@@ -210,7 +210,7 @@ fn spec_table_effective_outer_stress() {
 
 #[test]
 fn spec_values_total_outer_stress() {
-    // Spec §7.1 "With `total`": P0, Rc, σ_rc, σ_θ(Rc).
+    // docs/physics.md §7.1 "With `total`": P0, Rc, σ_rc, σ_θ(Rc).
     for (p0, rc, src, st) in [(0.5, 10.585, 13.75, 107.6), (10.0, 10.808, 14.01, 102.7)] {
         let s = solve(&table1(p0, OuterStress::Total));
         assert!(rel(s.rc / MM, rc) < 1e-3, "P0={p0}: Rc {}", s.rc / MM);
@@ -227,7 +227,7 @@ fn spec_values_total_outer_stress() {
 
 #[test]
 fn table1_typo_alpha_615_gives_7mm() {
-    // Spec §7.1: α = 61.5° (φ = 33°) in both C0 and N gives 7.2 mm at Ro = 80 mm.
+    // docs/physics.md §7.1: α = 61.5° (φ = 33°) in both C0 and N gives 7.2 mm at Ro = 80 mm.
     let s = solve(&RisnesInput {
         friction_angle: 33f64.to_radians(),
         ..Default::default()
@@ -256,7 +256,7 @@ fn elastic_wall_is_lame_plus_poroelastic() {
 
 #[test]
 fn tension_failure_reported() {
-    // Spec §7.1 stability: B = (P0 − Pi)/ln(Ro/Ri) > C0 needs P0 > ~49.7 MPa here.
+    // docs/physics.md §7.1 stability: B = (P0 − Pi)/ln(Ro/Ri) > C0 needs P0 > ~49.7 MPa here.
     let e = table1(55.0, OuterStress::Effective).solve().unwrap_err();
     assert!(matches!(e, AnalyticalError::TensionFailure { .. }));
     let s = RisnesInput {
@@ -397,7 +397,7 @@ fn kirsch_satisfies_polar_equilibrium() {
 
 #[test]
 fn kirsch_overstress_depths_match_spec() {
-    // Spec §7.3: Kirsch over-stress region 1.3 mm at 60/30 and 1.1 mm at 60/60, Ri = 8 mm.
+    // docs/physics.md §7.3: Kirsch over-stress region 1.3 mm at 60/30 and 1.1 mm at 60/60, Ri = 8 mm.
     let aniso = KirschInput::default();
     let (_, d) = aniso.max_overstressed_depth();
     assert!((d / MM - 1.3).abs() < 0.05, "60/30: {}", d / MM);

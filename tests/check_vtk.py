@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Checks sanding's VTK files with readers we did not write (issue 9).
+"""Checks sanding's VTK files with readers we did not write.
 
 Usage: check_vtk.py [FILE ...] EXPECTED.json
 
@@ -29,7 +29,7 @@ try:
 except ImportError as e:  # the Rust test turns this into a clear failure
     sys.stderr.write(
         f"check_vtk.py: {e}. Install the readers with "
-        "`python3 -m pip install meshio numpy` (or set SANDING_SKIP_PYTHON=1 to skip).\n"
+        "`python3 -m pip install meshio numpy`.\n"
     )
     sys.exit(2)
 

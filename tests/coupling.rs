@@ -1,4 +1,4 @@
-//! The coupled DEM–flow model (issue 6): mass conservation to the grain, two-way coupling
+//! The coupled DEM–flow model: mass conservation to the grain, two-way coupling
 //! of sand loss into permeability and flow rate, and a small coupled run in which a high
 //! outer pressure produces more sand than a low one.
 

@@ -1,4 +1,4 @@
-//! Invariants, regression and determinism of the DEM engine (issue 2): Newton's third law
+//! Invariants, regression and determinism of the DEM engine: Newton's third law
 //! and moment balance (property test), servo control, a golden force file, bitwise
 //! determinism across thread counts, and exact resume from a saved state.
 

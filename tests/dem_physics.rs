@@ -1,4 +1,4 @@
-//! Closed-form checks of the DEM engine (issue 2, "What it must show"): each test
+//! Closed-form checks of the DEM engine: each test
 //! compares with a formula derived on paper or an independent computation.
 
 use glam::DVec3;

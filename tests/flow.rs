@@ -1,4 +1,4 @@
-//! Flow-model verification (spec §6, §8.2, §10 items 1–3; issue 6 "What it must show").
+//! Flow-model verification (docs/physics.md §6, §8.2, §10 items 1–3).
 //! Every check compares with a closed form or an independent computation.
 
 use std::f64::consts::{PI, TAU};
@@ -205,12 +205,12 @@ fn steady_radial_flow_matches_eq19_and_log_profile() {
 
 #[test]
 fn paper_box_case_gives_11_5_cm3_per_s() {
-    // 0.5 D, Ri = 8 mm, R0 = 60 mm, h = 15 mm, 1 cP, P0 = 0.5 MPa (spec §8.2: 11.54).
+    // 0.5 D, Ri = 8 mm, R0 = 60 mm, h = 15 mm, 1 cP, P0 = 0.5 MPa (docs/physics.md §8.2: 11.54).
     let params = FlowParams::default();
     assert_eq!(params.p_outer, 0.5 * MPA);
     let (_, _, q) = steady(&params);
     let q_cm3 = q.inner / CM3_PER_S;
-    println!("paper box case: q = {q_cm3:.4} cm³/s (paper 11.53, spec §8.2 11.54)");
+    println!("paper box case: q = {q_cm3:.4} cm³/s (paper 11.53, docs/physics.md §8.2 11.54)");
     assert!((q_cm3 - 11.54).abs() < 0.005, "{q_cm3}");
 }
 

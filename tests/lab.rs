@@ -1,4 +1,4 @@
-//! The virtual laboratory (issue 5), on `--small` specimens (R = 6 mm, h = 12 mm, ~260
+//! The virtual laboratory, on `--small` specimens (R = 6 mm, h = 12 mm, ~260
 //! balls) and one R10 pair for the rate check on the peak, so that the file runs in about
 //! two and a half minutes on two cores.
 
@@ -177,7 +177,7 @@ fn halving_the_default_rate_changes_a_bonded_peak_by_under_2pct() {
 
 /// Table 2's material, unconfined (the hardest case for quasi-static loading): up to the
 /// peak the mean unbalanced force stays below 1 % of the mean contact force at the default
-/// rate (spec §4.3), and halving the rate lowers it (its inertial part scales with the
+/// rate (docs/physics.md §4.3), and halving the rate lowers it (its inertial part scales with the
 /// rate). The peaks are not compared: this weakly bonded specimen fails in a chaotic
 /// sequence of bond-cascade slips, so any perturbation (even a rate 0.04 % off) moves its
 /// UCS by several % (module docs of `sanding::lab`, README).

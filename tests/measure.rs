@@ -1,4 +1,4 @@
-//! Measurement spheres (spec §5, §10 item 9), each against a closed form or an independent
+//! Measurement spheres (docs/physics.md §5, §10 item 9), each against a closed form or an independent
 //! computation.
 
 use std::f64::consts::PI;

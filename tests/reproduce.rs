@@ -1,4 +1,4 @@
-//! Issue 10: the quick reproduction (`sanding reproduce --quick`) as a test, with fixed seeds
+//! The quick reproduction (`sanding reproduce --quick`) as a test, with fixed seeds
 //! (those of the presets and `QUICK_BREAKOUT_SEEDS`) and stated margins. It checks the
 //! paper's qualitative outcomes on the reduced cases:
 //! - more sand at higher P0 (Fig. 17);

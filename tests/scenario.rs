@@ -1,6 +1,8 @@
-//! Scenario files and the run driver (issue 8): a good/bad corpus whose bad files carry
+//! Scenario files and the run driver: a good/bad corpus whose bad files carry
 //! their expected error in a `# error:` comment, an end-to-end run of a small scenario with
 //! every output checked, and interrupt + resume equal to an uninterrupted run.
+
+mod common;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -208,7 +210,7 @@ fn run_end_to_end_writes_every_output() {
     }
     // The VTK files open in a reader we did not write (meshio), and hold what the run wrote
     // elsewhere: ball count (summary.json), block permeabilities (blocks.csv).
-    if std::env::var_os("SANDING_SKIP_PYTHON").is_none() {
+    if common::python_readers("the meshio check of the run's VTK files") {
         let script = r#"
 import csv, glob, json, sys
 import meshio, numpy as np
@@ -239,8 +241,7 @@ print("vtk ok")
             .unwrap();
         assert!(
             out.status.success(),
-            "meshio check failed (install with `python3 -m pip install meshio numpy`, or set \
-             SANDING_SKIP_PYTHON=1):\n{}{}",
+            "meshio check failed:\n{}{}",
             String::from_utf8_lossy(&out.stdout),
             String::from_utf8_lossy(&out.stderr)
         );

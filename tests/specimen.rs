@@ -1,4 +1,4 @@
-//! The specimen workflow (issue 4): generation, compaction, bonding, drilling, measurement
+//! The specimen workflow: generation, compaction, bonding, drilling, measurement
 //! spheres on a real loaded specimen, save/load and bad input.
 
 use glam::DVec3;

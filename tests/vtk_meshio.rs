@@ -1,9 +1,11 @@
-//! The VTK files open in a reader we did not write (issue 9): small balls, bonds, breaks and
+//! The VTK files open in a reader we did not write: small balls, bonds, breaks and
 //! grid files are written, then `tests/check_vtk.py` reads them with meshio and compares
 //! point counts, array names and values with what was written.
 //!
-//! Needs `python3` with `meshio` and `numpy` (`.ci/run` installs them). Without them the test
-//! fails with a message saying how to install them, unless `SANDING_SKIP_PYTHON=1`.
+//! Needs `python3` with `meshio` and `numpy` (`.ci/run` installs them). Without them the check
+//! is skipped with a printed notice, except in CI (`CI` set), where it fails.
+
+mod common;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -202,8 +204,7 @@ fn grid() -> (GridFrame, Value) {
 }
 
 fn run_checker(files: &[PathBuf], expected: &Path) {
-    if std::env::var("SANDING_SKIP_PYTHON").as_deref() == Ok("1") {
-        eprintln!("SANDING_SKIP_PYTHON=1: VTK files not checked with meshio");
+    if !common::python_readers("the meshio check of the VTK files") {
         return;
     }
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/check_vtk.py");
@@ -212,20 +213,11 @@ fn run_checker(files: &[PathBuf], expected: &Path) {
         .args(files)
         .arg(expected)
         .output()
-        .unwrap_or_else(|e| {
-            panic!(
-                "could not run python3 ({e}): the VTK check needs python3 with meshio and numpy \
-                 (python3 -m pip install meshio numpy), or SANDING_SKIP_PYTHON=1 to skip it"
-            )
-        });
+        .expect("python3 ran a moment ago");
     let stdout = String::from_utf8_lossy(&out.stdout);
     let stderr = String::from_utf8_lossy(&out.stderr);
     match out.status.code() {
         Some(0) => eprintln!("{stdout}"),
-        Some(2) => panic!(
-            "the VTK check needs meshio and numpy: python3 -m pip install meshio numpy \
-             (or set SANDING_SKIP_PYTHON=1 to skip it)\n{stderr}"
-        ),
         _ => panic!("check_vtk.py found mismatches:\n{stdout}\n{stderr}"),
     }
 }

@@ -1,13 +1,13 @@
 //! Kirsch's linear-elastic solution around a circular hole under an anisotropic far field
-//! (plane strain, spec §7.2), with a Mohr–Coulomb over-stress map. It diagnoses where the
+//! (plane strain, docs/physics.md §7.2), with a Mohr–Coulomb over-stress map. It diagnoses where the
 //! anisotropic (σ_H ≠ σ_h) DEM runs should break out; the paper's Fjær (2008) plastic
-//! solution is not available (spec §7.3), so this is the reference we can state exactly.
+//! solution is not available (docs/physics.md §7.3), so this is the reference we can state exactly.
 //!
 //! θ is measured from the σ_H direction. All stresses are **effective** (compression
 //! positive): σ_H, σ_h are the far-field effective stresses and `pw` the effective
 //! pressure on the wall (borehole pressure minus pore pressure, no flow).
 //!
-//! **[CHOICE]** The over-stress check uses the in-plane principal stresses only; the
+//! **(choice)** The over-stress check uses the in-plane principal stresses only; the
 //! out-of-plane σ_z is assumed intermediate (the paper gives no σ_v).
 
 use super::root::brent;
@@ -15,7 +15,7 @@ use super::{check_finite, check_friction_angle, check_non_negative, check_positi
 use super::{InputError, MohrCoulomb};
 use crate::units::{MM, MPA};
 
-/// Polar stress components at a point [Pa], compression positive.
+/// Polar stress components at a point (Pa), compression positive.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PolarStress {
     /// Radial normal stress σ_r.
@@ -39,17 +39,17 @@ impl PolarStress {
 /// a = 8 mm, Table 1 strength (the paper's anisotropic dry case, §4).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct KirschInput {
-    /// Maximum horizontal far-field effective stress σ_H [Pa] (θ = 0 direction).
+    /// Maximum horizontal far-field effective stress σ_H (Pa) (θ = 0 direction).
     pub sigma_h_max: f64,
-    /// Minimum horizontal far-field effective stress σ_h [Pa] (θ = 90°).
+    /// Minimum horizontal far-field effective stress σ_h (Pa) (θ = 90°).
     pub sigma_h_min: f64,
-    /// Effective pressure on the borehole wall Pw [Pa].
+    /// Effective pressure on the borehole wall Pw (Pa).
     pub pw: f64,
-    /// Hole radius a [m].
+    /// Hole radius a (m).
     pub a: f64,
-    /// Cohesion c [Pa].
+    /// Cohesion c (Pa).
     pub cohesion: f64,
-    /// Friction angle φ [rad].
+    /// Friction angle φ (rad).
     pub friction_angle: f64,
 }
 
@@ -86,7 +86,7 @@ impl KirschInput {
         }
     }
 
-    /// Kirsch stresses at (r, θ), r ≥ a (spec §7.2).
+    /// Kirsch stresses at (r, θ), r ≥ a (docs/physics.md §7.2).
     pub fn stress(&self, r: f64, theta: f64) -> PolarStress {
         let (sh, sl) = (self.sigma_h_max, self.sigma_h_min);
         let mean = 0.5 * (sh + sl);
@@ -101,7 +101,7 @@ impl KirschInput {
         }
     }
 
-    /// Mohr–Coulomb over-stress σ'1 − (C0 + N σ'3) at (r, θ) [Pa]; ≥ 0 is predicted failure.
+    /// Mohr–Coulomb over-stress σ'1 − (C0 + N σ'3) at (r, θ) (Pa); ≥ 0 is predicted failure.
     pub fn overstress(&self, r: f64, theta: f64) -> f64 {
         let (s1, s3) = self.stress(r, theta).principal();
         self.strength().overstress(s1, s3)
@@ -114,7 +114,7 @@ impl KirschInput {
         self.strength().overstress(s1, s3)
     }
 
-    /// Maximum over-stressed depth along azimuth θ [m]: (outermost r with over-stress ≥ 0)
+    /// Maximum over-stressed depth along azimuth θ (m): (outermost r with over-stress ≥ 0)
     /// − a, or 0 when nothing along the ray fails, or ∞ when the far field itself fails.
     ///
     /// The ray is scanned on 4000 log-spaced radii out to 1000 a (the perturbation decays
@@ -141,7 +141,7 @@ impl KirschInput {
         }
     }
 
-    /// The largest over-stressed depth over all azimuths, as (θ [rad], depth [m]). The field
+    /// The largest over-stressed depth over all azimuths, as (θ (rad), depth (m)). The field
     /// has period π in θ, so θ ∈ [0, π) is scanned every 0.25°.
     pub fn max_overstressed_depth(&self) -> (f64, f64) {
         (0..720)

@@ -1,11 +1,11 @@
-//! Analytical reference solutions (spec §7): Risnes, Bratli & Horsrud (1982) for a borehole
+//! Analytical reference solutions (docs/physics.md §7): Risnes, Bratli & Horsrud (1982) for a borehole
 //! in a thick-walled cylinder with radial Darcy flow and a Mohr–Coulomb plastic zone
 //! ([`risnes`]), and Kirsch's elastic solution for an anisotropic far field ([`kirsch`]).
 //!
 //! These are first-class outputs (users check their DEM runs against them), so they stand
 //! alone: no dependency on the DEM or the flow solver. SI units throughout (m, Pa, m², Pa·s,
 //! angles in radians); stresses are **total and compression-positive** unless a name says
-//! "effective" (spec "Conventions"). Failure uses the Terzaghi effective stress σ' = σ − P.
+//! "effective" (docs/physics.md §0, conventions). Failure uses the Terzaghi effective stress σ' = σ − P.
 
 pub mod kirsch;
 pub mod risnes;
@@ -16,21 +16,21 @@ pub use risnes::{infinite_medium_no_flow, OuterStress, RisnesInput, RisnesSoluti
 
 use std::fmt;
 
-/// Mohr–Coulomb strength from cohesion and friction angle (spec §7.1).
+/// Mohr–Coulomb strength from cohesion and friction angle (docs/physics.md §7.1).
 ///
 /// The failure angle is always derived, α = π/4 + φ/2: Table 1 of the paper prints
-/// α = 61.5°, which contradicts φ = 46.5° (spec §11.10) and would give a 7 mm plastic zone
+/// α = 61.5°, which contradicts φ = 46.5° (docs/physics.md §11.10) and would give a 7 mm plastic zone
 /// instead of the paper's 2.6 mm.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MohrCoulomb {
-    /// Cohesion c [Pa].
+    /// Cohesion c (Pa).
     pub cohesion: f64,
-    /// Internal friction angle φ [rad].
+    /// Internal friction angle φ (rad).
     pub friction_angle: f64,
 }
 
 impl MohrCoulomb {
-    /// Failure angle α = π/4 + φ/2 [rad].
+    /// Failure angle α = π/4 + φ/2 (rad).
     pub fn failure_angle(&self) -> f64 {
         std::f64::consts::FRAC_PI_4 + 0.5 * self.friction_angle
     }
@@ -38,11 +38,11 @@ impl MohrCoulomb {
     pub fn n(&self) -> f64 {
         self.failure_angle().tan().powi(2)
     }
-    /// Unconfined compressive strength C0 = 2 c tan α [Pa] (Eq. 17's "2c tanα").
+    /// Unconfined compressive strength C0 = 2 c tan α (Pa) (Eq. 17's "2c tanα").
     pub fn ucs(&self) -> f64 {
         2.0 * self.cohesion * self.failure_angle().tan()
     }
-    /// Over-stress σ'1 − (C0 + N σ'3) [Pa] for effective principal stresses (σ'1 ≥ σ'3);
+    /// Over-stress σ'1 − (C0 + N σ'3) (Pa) for effective principal stresses (σ'1 ≥ σ'3);
     /// ≥ 0 means the criterion is reached.
     pub fn overstress(&self, s1: f64, s3: f64) -> f64 {
         s1 - (self.ucs() + self.n() * s3)
@@ -134,9 +134,9 @@ pub enum AnalyticalError {
          so no stable plastic zone exists; lower the drawdown P0 − Pi"
     )]
     TensionFailure {
-        /// B at the wall [MPa].
+        /// B at the wall (MPa).
         b_mpa: f64,
-        /// UCS C0 [MPa].
+        /// UCS C0 (MPa).
         c0_mpa: f64,
     },
 }
@@ -223,7 +223,7 @@ mod tests {
 
     #[test]
     fn table1_strength_matches_spec() {
-        // Spec §7.1: α = 68.25°, N = 6.283, C0 = 21.56 MPa for c = 4.3 MPa, φ = 46.5°.
+        // docs/physics.md §7.1: α = 68.25°, N = 6.283, C0 = 21.56 MPa for c = 4.3 MPa, φ = 46.5°.
         let mc = MohrCoulomb {
             cohesion: 4.3e6,
             friction_angle: 46.5f64.to_radians(),

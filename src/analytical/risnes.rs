@@ -1,17 +1,17 @@
 //! Risnes, Bratli & Horsrud (1982): a borehole in a thick-walled cylinder (TWC) under
 //! axisymmetric plane strain, with steady radial Darcy flow and a Mohr–Coulomb plastic zone
-//! around the hole (paper §3.1, Eq. 17–21; spec §7.1).
+//! around the hole (paper §3.1, Eq. 17–21; docs/physics.md §7.1).
 //!
 //! Zones: plastic for Ri ≤ r ≤ Rc (Eq. 17–18), elastic for Rc ≤ r ≤ Ro (Eq. 20–21). The
 //! plastic radius Rc is the root of "σ_θ is continuous at Rc", which, because σ_r is
 //! continuous by construction and the plastic σ_θ satisfies the yield condition, is the same
-//! as "the elastic stress state just reaches yield at Rc" (spec §7.1's f(Rc)).
+//! as "the elastic stress state just reaches yield at Rc" (docs/physics.md §7.1's f(Rc)).
 //!
-//! **[CHOICE] effective stress.** Eq. 17–18 contain no β: they are the plastic solution for
+//! **(choice) effective stress.** Eq. 17–18 contain no β: they are the plastic solution for
 //! the Terzaghi effective stress σ' = σ − P. To keep σ_θ continuous at Rc for any β, the
 //! yield condition used to find Rc is also written with σ − P. β (Biot) enters only the
 //! poroelastic term of Eq. 20–21, as in Risnes et al. For β = 1 (Table 1) this is exactly
-//! spec §7.1's f(Rc); for β ≠ 1 the spec's `σ − βPc` form would make σ_θ jump at Rc.
+//! docs/physics.md §7.1's f(Rc); for β ≠ 1 the literal `σ − βPc` form would make σ_θ jump at Rc.
 
 use super::root::brent;
 use super::{
@@ -22,7 +22,7 @@ use crate::units::{CENTIPOISE, DARCY, MM, MPA};
 use std::f64::consts::PI;
 
 /// How to read [`RisnesInput::sigma`], the stress applied at the outer boundary
-/// (spec §7.1 "Boundary stress", an ambiguity of the paper, §11.17).
+/// (docs/physics.md §7.1 "Boundary stress", an ambiguity of the paper, §11.17).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum OuterStress {
     /// `sigma` is a total stress: σ_r0 = σ.
@@ -36,33 +36,33 @@ pub enum OuterStress {
 /// σ = 60 MPa effective and no flow (P0 = Pi = 0).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RisnesInput {
-    /// Radial stress applied at Ro [Pa], compression positive; see `outer_stress`.
+    /// Radial stress applied at Ro (Pa), compression positive; see `outer_stress`.
     pub sigma: f64,
     /// Whether `sigma` is total or effective.
     pub outer_stress: OuterStress,
-    /// Pore pressure at Ro [Pa].
+    /// Pore pressure at Ro (Pa).
     pub p0: f64,
-    /// Pore (= borehole) pressure at Ri [Pa].
+    /// Pore (= borehole) pressure at Ri (Pa).
     pub pi: f64,
-    /// Cohesion c [Pa].
+    /// Cohesion c (Pa).
     pub cohesion: f64,
-    /// Friction angle φ [rad]; α = π/4 + φ/2 is derived (never Table 1's 61.5°).
+    /// Friction angle φ (rad); α = π/4 + φ/2 is derived (never Table 1's 61.5°).
     pub friction_angle: f64,
     /// Poisson's ratio ν, in (−1, 0.5).
     pub nu: f64,
     /// Biot coefficient β = 1 − C_r/C_b, in [0, 1].
     pub beta: f64,
-    /// Inner (borehole) radius Ri [m].
+    /// Inner (borehole) radius Ri (m).
     pub ri: f64,
-    /// Outer radius Ro [m].
+    /// Outer radius Ro (m).
     pub ro: f64,
-    /// Specimen height h [m] (the flow rate is per this height).
+    /// Specimen height h (m) (the flow rate is per this height).
     pub height: f64,
-    /// Fluid viscosity μ [Pa·s].
+    /// Fluid viscosity μ (Pa·s).
     pub mu: f64,
-    /// Permeability of the plastic zone k_c [m²].
+    /// Permeability of the plastic zone k_c (m²).
     pub k_plastic: f64,
-    /// Permeability of the elastic zone k_e [m²].
+    /// Permeability of the elastic zone k_e (m²).
     pub k_elastic: f64,
 }
 
@@ -135,7 +135,7 @@ impl RisnesInput {
         }
     }
 
-    /// Total radial stress at Ro, σ_r0 (spec §7.1 "Boundary stress").
+    /// Total radial stress at Ro, σ_r0 (docs/physics.md §7.1 "Boundary stress").
     pub fn sigma_r0(&self) -> f64 {
         match self.outer_stress {
             OuterStress::Total => self.sigma,
@@ -261,29 +261,29 @@ fn elastic_stress(inp: &RisnesInput, t: &Trial, r: f64) -> (f64, f64) {
     (sr, st)
 }
 
-/// The solved Risnes field. Stresses are total and compression-positive [Pa]; lengths [m].
+/// The solved Risnes field. Stresses are total and compression-positive (Pa); lengths (m).
 #[derive(Debug, Clone, PartialEq)]
 pub struct RisnesSolution {
     /// The inputs this was solved for.
     pub input: RisnesInput,
-    /// Total radial stress applied at Ro [Pa].
+    /// Total radial stress applied at Ro (Pa).
     pub sigma_r0: f64,
     /// Flow rate through the height h [m³/s], positive towards the hole.
     pub q: f64,
-    /// Plastic radius Rc [m] (= Ri when the wall does not yield).
+    /// Plastic radius Rc (m) (= Ri when the wall does not yield).
     pub rc: f64,
-    /// Pore pressure at Rc [Pa].
+    /// Pore pressure at Rc (Pa).
     pub pc: f64,
-    /// Total radial stress at Rc [Pa].
+    /// Total radial stress at Rc (Pa).
     pub sigma_rc: f64,
-    /// B = μq/(2πh k_c) [Pa]: the plastic-zone pressure gradient is B/r.
+    /// B = μq/(2πh k_c) (Pa): the plastic-zone pressure gradient is B/r.
     pub b: f64,
     /// Human-readable warnings (tension failure at the wall); the library never prints.
     pub warnings: Vec<String>,
 }
 
 impl RisnesSolution {
-    /// Rc − Ri [m].
+    /// Rc − Ri (m).
     pub fn plastic_thickness(&self) -> f64 {
         self.rc - self.input.ri
     }
@@ -320,17 +320,17 @@ impl RisnesSolution {
         }
     }
 
-    /// Total radial stress σ_r(r) [Pa] (Eq. 17 / Eq. 20); NaN outside [Ri, Ro].
+    /// Total radial stress σ_r(r) (Pa) (Eq. 17 / Eq. 20); NaN outside [Ri, Ro].
     pub fn sigma_r(&self, r: f64) -> f64 {
         self.stress(r).0
     }
 
-    /// Total tangential stress σ_θ(r) [Pa] (Eq. 18 / Eq. 21); NaN outside [Ri, Ro].
+    /// Total tangential stress σ_θ(r) (Pa) (Eq. 18 / Eq. 21); NaN outside [Ri, Ro].
     pub fn sigma_theta(&self, r: f64) -> f64 {
         self.stress(r).1
     }
 
-    /// Pore pressure P(r) [Pa]: logarithmic in each zone, continuous at Rc; NaN outside.
+    /// Pore pressure P(r) (Pa): logarithmic in each zone, continuous at Rc; NaN outside.
     pub fn pressure(&self, r: f64) -> f64 {
         if !self.in_range(r) {
             return f64::NAN;
@@ -441,17 +441,17 @@ impl RisnesSolution {
 /// σ_r, σ_θ and P sampled on a radial grid (SI units).
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Profile {
-    /// Radius [m].
+    /// Radius (m).
     pub r: Vec<f64>,
-    /// Total radial stress [Pa].
+    /// Total radial stress (Pa).
     pub sigma_r: Vec<f64>,
-    /// Total tangential stress [Pa].
+    /// Total tangential stress (Pa).
     pub sigma_theta: Vec<f64>,
-    /// Pore pressure [Pa].
+    /// Pore pressure (Pa).
     pub pressure: Vec<f64>,
 }
 
-/// Closed form for an infinite medium without flow (spec §7.1): returns (Rc, σ'_rc) for an
+/// Closed form for an infinite medium without flow (docs/physics.md §7.1): returns (Rc, σ'_rc) for an
 /// effective far-field stress σ'_0 and a hole of radius Ri with zero effective wall stress.
 ///
 /// Elastic zone σ'_r = σ0 − (σ0 − σ'_rc)(Rc/r)², σ'_θ = σ0 + (σ0 − σ'_rc)(Rc/r)²; yield at Rc

@@ -1,4 +1,4 @@
-//! `sanding analytical ...`: the Risnes and Kirsch reference solutions (spec §7) in the
+//! `sanding analytical ...`: the Risnes and Kirsch reference solutions (docs/physics.md §7) in the
 //! units people use (MPa, mm, deg, cP, Darcy, cm³/s). Parsing and printing only; the
 //! physics is in `sanding::analytical`.
 use anyhow::{bail, Result};
@@ -22,7 +22,7 @@ enum AnalyticalCommand {
     /// Mohr–Coulomb plastic zone (paper Eq. 17–21). Defaults: paper Table 1, σ' = 60 MPa, dry.
     Risnes(RisnesArgs),
     /// Kirsch elastic stresses around the hole under σ_H ≠ σ_h, with the Mohr–Coulomb
-    /// over-stress map (spec §7.2–7.3). Stresses are effective.
+    /// over-stress map (docs/physics.md §7.2–7.3). Stresses are effective.
     Kirsch(KirschArgs),
 }
 
@@ -38,19 +38,19 @@ enum OuterStressArg {
 #[derive(Debug, Args)]
 #[command(allow_negative_numbers = true)]
 struct RisnesArgs {
-    /// Radial stress at the outer boundary σ [MPa], compression positive.
+    /// Radial stress at the outer boundary σ (MPa), compression positive.
     #[arg(long, default_value_t = 60.0)]
     sigma: f64,
     /// Whether --sigma is a total or an effective stress.
     #[arg(long, value_enum, default_value_t = OuterStressArg::Effective)]
     outer_stress: OuterStressArg,
-    /// Pore pressure at the outer boundary P0 [MPa].
+    /// Pore pressure at the outer boundary P0 (MPa).
     #[arg(long, default_value_t = 0.0)]
     p0: f64,
-    /// Pore (borehole) pressure at the inner boundary Pi [MPa].
+    /// Pore (borehole) pressure at the inner boundary Pi (MPa).
     #[arg(long, default_value_t = 0.0)]
     pi: f64,
-    /// Cohesion c [MPa].
+    /// Cohesion c (MPa).
     #[arg(long, default_value_t = 4.3)]
     cohesion: f64,
     /// Friction angle φ [deg], in (0, 90). The failure angle α = 45° + φ/2 is derived.
@@ -62,13 +62,13 @@ struct RisnesArgs {
     /// Biot coefficient β = 1 − Cr/Cb, in [0, 1].
     #[arg(long, default_value_t = 1.0)]
     beta: f64,
-    /// Inner (borehole) radius Ri [mm].
+    /// Inner (borehole) radius Ri (mm).
     #[arg(long, default_value_t = 8.0)]
     ri: f64,
-    /// Outer radius Ro [mm], greater than --ri.
+    /// Outer radius Ro (mm), greater than --ri.
     #[arg(long, default_value_t = 80.0)]
     ro: f64,
-    /// Specimen height h [mm].
+    /// Specimen height h (mm).
     #[arg(long, default_value_t = 15.0)]
     height: f64,
     /// Fluid viscosity μ [cP].
@@ -91,25 +91,25 @@ struct RisnesArgs {
 #[derive(Debug, Args)]
 #[command(allow_negative_numbers = true)]
 struct KirschArgs {
-    /// Maximum far-field effective horizontal stress σ_H [MPa] (θ = 0 direction).
+    /// Maximum far-field effective horizontal stress σ_H (MPa) (θ = 0 direction).
     #[arg(long = "sigma-H", default_value_t = 60.0)]
     sigma_big_h: f64,
-    /// Minimum far-field effective horizontal stress σ_h [MPa] (θ = 90°).
+    /// Minimum far-field effective horizontal stress σ_h (MPa) (θ = 90°).
     #[arg(long = "sigma-h", default_value_t = 30.0)]
     sigma_small_h: f64,
-    /// Effective pressure on the borehole wall Pw [MPa].
+    /// Effective pressure on the borehole wall Pw (MPa).
     #[arg(long, default_value_t = 0.0)]
     pw: f64,
-    /// Hole radius a = Ri [mm].
+    /// Hole radius a = Ri (mm).
     #[arg(long, default_value_t = 8.0)]
     ri: f64,
-    /// Cohesion c [MPa].
+    /// Cohesion c (MPa).
     #[arg(long, default_value_t = 4.3)]
     cohesion: f64,
     /// Friction angle φ [deg], in (0, 90).
     #[arg(long, default_value_t = 46.5)]
     friction_angle: f64,
-    /// Outer radius of the map [mm] (default 3 × --ri).
+    /// Outer radius of the map (mm) (default 3 × --ri).
     #[arg(long)]
     r_max: Option<f64>,
     /// Number of radii in the map, evenly spaced from Ri to --r-max.
@@ -404,7 +404,7 @@ impl KirschArgs {
     }
 }
 
-/// One map sample: r [mm], θ [deg], stresses, over-stress [Pa].
+/// One map sample: r (mm), θ [deg], stresses, over-stress (Pa).
 type MapRow = (f64, f64, PolarStress, f64);
 
 fn kirsch(args: KirschArgs) -> Result<()> {

@@ -1,4 +1,4 @@
-//! `sanding bench`: time steady DEM stepping (issue 2, issue 7).
+//! `sanding bench`: time steady DEM stepping.
 use std::path::PathBuf;
 
 use anyhow::{bail, Context};
@@ -19,7 +19,7 @@ pub enum Model {
     Auto,
     /// Table 2 micro-properties (E_c = 7 GPa, PFC4 stiffness, μ = 1.5), critical time step.
     Table2,
-    /// The shared LIGGGHTS input: kn = 1e6, kt = 0.5e6 N/m, μ = 0.5, Δt = 1e-7 s.
+    /// the benchmark LIGGGHTS input (`bench/`): kn = 1e6, kt = 0.5e6 N/m, μ = 0.5, Δt = 1e-7 s.
     Liggghts,
 }
 
@@ -49,7 +49,7 @@ pub struct BenchArgs {
     warmup: u64,
     /// Scale the --packing for a cost-against-size curve: FX,FY,FZ per axis, a whole number
     /// of side-by-side copies (1 to 100) or a fraction in (0, 1) that keeps a corner of the box
-    /// (e.g. 5,4,1 makes 1,000,000 balls of the shared packing, 0.45,0.45,1 about 10,000).
+    /// (e.g. 5,4,1 makes 1,000,000 balls of the benchmark packing, 0.45,0.45,1 about 10,000).
     /// Walls move to the new box. With --liggghts, LIGGGHTS runs the same scaled packing.
     #[arg(long, value_name = "FX,FY,FZ")]
     tile: Option<String>,
@@ -68,12 +68,13 @@ pub struct BenchArgs {
     /// Print one JSON object per case instead of text.
     #[arg(long)]
     json: bool,
-    /// Then run LIGGGHTS on the shared input with as many MPI ranks as threads, the same
+    /// Then run LIGGGHTS on the benchmark input in `bench/` with as many MPI ranks as threads, the same
     /// warm-up and timed steps, and print the ratio (needs `apt-get install -y liggghts`).
     #[arg(long)]
     liggghts: bool,
     /// Folder with `liggghts-bench.in` and `bench_liggghts.data.gz`; default: the
-    /// --packing file's folder, else `../shared/bench`.
+    /// --packing file's folder if it holds them, else the repository's `bench/` (looked for
+    /// in the working directory, then in the source tree the binary was built from).
     #[arg(long, value_name = "DIR")]
     liggghts_input: Option<PathBuf>,
     /// Time the gather, body-force and motion stages separately (three passes over the
@@ -81,6 +82,16 @@ pub struct BenchArgs {
     /// where that time goes; the fused pass is faster.
     #[arg(long)]
     split_stages: bool,
+}
+
+/// The repository's `bench/` folder: `./bench` when run from a clone, else the one in the
+/// source tree this binary was built from.
+fn default_bench_dir() -> PathBuf {
+    let here = PathBuf::from("bench");
+    if here.join("liggghts-bench.in").is_file() {
+        return here;
+    }
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("bench")
 }
 
 /// `n` comma-separated numbers given to `flag` (whose value is spelled `names`).
@@ -205,7 +216,7 @@ pub fn run(a: BenchArgs) -> anyhow::Result<()> {
                     .and_then(|p| p.parent())
                     .filter(|d| d.join("liggghts-bench.in").is_file())
                     .map(|d| d.to_path_buf())
-                    .unwrap_or_else(|| PathBuf::from("../shared/bench"))
+                    .unwrap_or_else(default_bench_dir)
             });
             let ranks = rayon::current_num_threads();
             if !a.json {

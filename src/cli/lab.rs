@@ -1,4 +1,4 @@
-//! `sanding lab`: the virtual laboratory (issue 5) — UCS and triaxial tests, the
+//! `sanding lab`: the virtual laboratory — UCS and triaxial tests, the
 //! Mohr–Coulomb envelope and the calibration of micro-properties.
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -55,7 +55,7 @@ struct Common {
     out: PathBuf,
     /// Axial strain rate (1/s) in density-scaled time (Δt = 1e-7 s): strain per step =
     /// rate × 1e-7. The default keeps the loading quasi-static (mean unbalanced force < 1 %
-    /// of the mean contact force up to the peak, spec §4.3; reported as
+    /// of the mean contact force up to the peak, docs/physics.md §4.3; reported as
     /// unbalanced_ratio_mean). Table 2's unconfined peak scatters by several % with any
     /// change of the rate: its failure is chaotic, not a rate effect (README).
     #[arg(long, default_value_t = 1.25)]

@@ -1,4 +1,4 @@
-//! `sanding reproduce` (issue 10).
+//! `sanding reproduce`.
 use std::path::PathBuf;
 
 use clap::Args;
@@ -25,8 +25,8 @@ pub struct ReproduceArgs {
     /// Worker threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
-    /// Run only this fraction (0, 1] of each load step's physical time: for full cases too long
-    /// for one session. The report labels it and estimates the whole length's run time.
+    /// Run only this fraction (0, 1] of each load step's physical time: for cases too long to run
+    /// whole. The report labels it and estimates the whole length's run time.
     #[arg(long)]
     fraction: Option<f64>,
     /// Stop the running case with a checkpoint after N flow iterations of its current run,
@@ -38,9 +38,21 @@ pub struct ReproduceArgs {
     /// depth ratio, crack counts) from breaks.csv with this build's definitions.
     #[arg(long)]
     report_only: bool,
+    /// Only print the short results table (each checked claim of the paper and its verdict
+    /// on the finished cases under OUT, linked to OUT/report.md) that the README shows.
+    #[arg(long)]
+    results_table: bool,
 }
 
 pub fn run(a: ReproduceArgs) -> anyhow::Result<()> {
+    if a.results_table {
+        let report = a.out.join("report.md");
+        print!(
+            "{}",
+            sanding::reproduce::agreement::results_table(&a.out, &report.to_string_lossy())
+        );
+        return Ok(());
+    }
     if a.report_only {
         let p = sanding::reproduce::write_report(&a.out, a.quick)?;
         println!("{}", p.display());

@@ -1,4 +1,4 @@
-//! `sanding run`, `resume`, `check`, `preset`, `plot` (issue 8, issue 9).
+//! `sanding run`, `resume`, `check`, `preset`, `plot`.
 use std::path::PathBuf;
 
 use anyhow::{bail, Context};

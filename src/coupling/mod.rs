@@ -1,9 +1,9 @@
-//! The two-way DEM–flow coupling (paper §2.2–§2.3; spec §6.5–§6.8): N DEM steps per flow
+//! The two-way DEM–flow coupling (paper §2.2–§2.3; docs/physics.md §6.5–§6.8): N DEM steps per flow
 //! iteration, then the implicit Darcy solve, the seepage forces re-evaluated at the balls'
 //! current positions every DEM step, the per-block permeability and porosity update, sand
 //! production, the steady state of a load step and load-step schedules.
 //!
-//! No density scaling is used here: the flow stage runs in physical time (spec §3).
+//! No density scaling is used here: the flow stage runs in physical time (docs/physics.md §3).
 
 mod production;
 
@@ -42,7 +42,7 @@ fn invalid(field: &str, message: String) -> CouplingError {
     }
 }
 
-/// When a load step has reached its steady state (paper §4.1, §4.4; spec §6.8 step 5).
+/// When a load step has reached its steady state (paper §4.1, §4.4; docs/physics.md §6.8 step 5).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SteadyParams {
     /// Consecutive iterations that must satisfy the tolerances.
@@ -80,9 +80,9 @@ pub struct CouplingParams {
     /// time. Default 0.01: `tests/coupling.rs` shows it changes produced mass and inflow by
     /// well under the run-to-run scatter, at a fraction of the cost.
     pub seepage_tolerance: f64,
-    /// The spheres' strain rate is sampled every this many steps for Eq. 14 (spec §6.6).
+    /// The spheres' strain rate is sampled every this many steps for Eq. 14 (docs/physics.md §6.6).
     pub strain_interval: u64,
-    /// Sand production is checked every this many steps (spec §6.7: 100).
+    /// Sand production is checked every this many steps (docs/physics.md §6.7: 100).
     pub production_interval: u64,
     pub production_rule: ProductionRule,
     pub seepage_scale: SeepageScale,
@@ -124,7 +124,7 @@ pub struct LoadStep {
     pub min_iterations: u32,
 }
 
-/// One row of the per-iteration record (issue 6, issue 8's `series.csv`).
+/// One row of the per-iteration record (`series.csv`).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct IterationRecord {
     pub time_s: f64,
@@ -170,7 +170,7 @@ pub struct CouplingState {
     /// Counts, permeabilities and porosities at the end of the last iteration (steady state).
     pub last: Vec<[f64; 3]>,
     pub steady_count: u32,
-    /// Sphere counts at the start of the previous iteration (N_start of spec §6.6).
+    /// Sphere counts at the start of the previous iteration (N_start of docs/physics.md §6.6).
     pub n_ref: Vec<u32>,
     pub iteration: u64,
     pub load_step: usize,
@@ -205,13 +205,13 @@ pub struct Coupled {
     spheres: MeasureSet,
 }
 
-/// Seconds spent in each stage of the coupling iterations (spec §6.8), besides the DEM
+/// Seconds spent in each stage of the coupling iterations (docs/physics.md §6.8), besides the DEM
 /// steps: what the flow phase costs on top of the DEM.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
 pub struct CouplingTimes {
-    /// Block permeability and porosity update from the spheres (spec §6.6).
+    /// Block permeability and porosity update from the spheres (docs/physics.md §6.6).
     pub update_blocks: f64,
-    /// Pressure solve (spec §6.3).
+    /// Pressure solve (docs/physics.md §6.3).
     pub pressure_solve: f64,
     /// Seepage forces into the balls' body forces (Eq. 8–12).
     pub seepage: f64,
@@ -219,7 +219,7 @@ pub struct CouplingTimes {
     pub dem: f64,
     /// Sphere counts and strain rates sampled for Eq. 14.
     pub strain: f64,
-    /// Sand production checks and removal (spec §6.7).
+    /// Sand production checks and removal (docs/physics.md §6.7).
     pub production: f64,
 }
 
@@ -378,7 +378,7 @@ impl Coupled {
         &self.state
     }
 
-    /// The measurement spheres of the blocks (spec §5, one per block centre).
+    /// The measurement spheres of the blocks (docs/physics.md §5, one per block centre).
     pub fn block_spheres(&self) -> &[MeasureSphere] {
         self.spheres.spheres()
     }
@@ -449,7 +449,7 @@ impl Coupled {
         Ok(())
     }
 
-    /// Removes the produced balls (spec §6.7); returns their mass and count.
+    /// Removes the produced balls (docs/physics.md §6.7); returns their mass and count.
     fn produce(&mut self) -> Result<(f64, u64), CouplingError> {
         let hole = self.grid.params().r_inner;
         let sim = &mut self.spec.sim;
@@ -493,7 +493,7 @@ impl Coupled {
         Ok((mass, count))
     }
 
-    /// One coupling iteration (spec §6.8): update k and φ from the blocks' spheres (after
+    /// One coupling iteration (docs/physics.md §6.8): update k and φ from the blocks' spheres (after
     /// the first), solve the pressure, run N DEM steps with seepage forces at the current
     /// positions and sand production, record, and advance the schedule when the load step
     /// is steady or out of time.
@@ -520,13 +520,13 @@ impl Coupled {
             self.update_blocks()?;
         }
         lap(&mut self.times.update_blocks);
-        // Time step recomputed each iteration and held constant within it (spec §3).
+        // Time step recomputed each iteration and held constant within it (docs/physics.md §3).
         self.spec.sim.update_timestep();
         let dt = self.spec.sim.dt;
         let n = prm.dem_steps_per_iteration;
         let dt_f = n as f64 * dt;
 
-        // Pressure solve with the lagged porosity-rate source (spec §6.3).
+        // Pressure solve with the lagged porosity-rate source (docs/physics.md §6.3).
         let phi_rate: Vec<f64> = (0..nb)
             .map(|b| (self.grid.porosity[b] - self.state.prev_porosity[b]) / dt_f)
             .collect();
@@ -614,7 +614,7 @@ impl Coupled {
         self.state.iteration += 1;
         self.state.load_step_iterations += 1;
 
-        // Steady state of the load step (spec §6.8 step 5), then the schedule.
+        // Steady state of the load step (docs/physics.md §6.8 step 5), then the schedule.
         let mass_steady =
             dmass == 0.0 || dmass <= prm.steady.mass_tolerance * self.state.produced_mass;
         if !mass_steady {
@@ -638,7 +638,7 @@ impl Coupled {
         Ok(self.state.records.last().unwrap())
     }
 
-    /// The permeability and porosity update of every block (spec §6.6) and the block part
+    /// The permeability and porosity update of every block (docs/physics.md §6.6) and the block part
     /// of the steady-state test.
     fn update_blocks(&mut self) -> Result<(), CouplingError> {
         let prm = &self.state.params;
@@ -674,7 +674,7 @@ impl Coupled {
     }
 
     /// Switches the flow on: reference block states (k0, φ0, ε_v = 0) are taken now
-    /// (spec §6.6), and the pre-flow bond counts are kept apart.
+    /// (docs/physics.md §6.6), and the pre-flow bond counts are kept apart.
     fn start_flow(&mut self) -> Result<(), CouplingError> {
         let full = self.spheres.evaluate(&self.view(), &[], &[]);
         let k0 = self.state.params.flow.permeability;

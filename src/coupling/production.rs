@@ -1,4 +1,4 @@
-//! What "produced sand" is and when a grain is removed (spec §6.7).
+//! What "produced sand" is and when a grain is removed (docs/physics.md §6.7).
 
 use serde::{Deserialize, Serialize};
 
@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum ProductionRule {
-    /// [default] Centre inside the hole and either no intact bond, or wholly inside the hole
+    /// (default) Centre inside the hole and either no intact bond, or wholly inside the hole
     /// (so a bonded flake falling in is produced once it is in, and nothing drifts for ever).
     #[default]
     Default,
@@ -34,7 +34,7 @@ impl ProductionRule {
     }
 }
 
-/// One produced grain (issue 6: time, mass, size and position of origin).
+/// One produced grain (time, mass, size and position of origin).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ProducedGrain {
     pub time: f64,

@@ -1,4 +1,4 @@
-//! The parallel bond of Potyondy & Cundall (2004), spec §2: a cemented disc of radius
+//! The parallel bond of Potyondy & Cundall (2004), docs/physics.md §2: a cemented disc of radius
 //! `R̄ = λ̄ min(RA, RB)` that carries force and moment in parallel with the linear contact,
 //! updated incrementally and broken in tension or shear at its periphery.
 
@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 
 use super::contact::{rotate_into_plane, PairGeometry};
 
-/// How a bond ended (spec §2.3; `Removal` when one of its balls was deleted).
+/// How a bond ended (docs/physics.md §2.3; `Removal` when one of its balls was deleted).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub enum BreakMode {
     Tension,
@@ -79,7 +79,7 @@ impl Bond {
         self.state == INTACT
     }
 
-    /// Maximum tensile and shear stress at the periphery (spec §2.3).
+    /// Maximum tensile and shear stress at the periphery (docs/physics.md §2.3).
     pub fn peak_stresses(&self) -> (f64, f64) {
         let (a, i, j) = (self.area(), self.inertia(), self.polar());
         let sigma = -self.fn_ / a + self.mb.length() * self.radius / i;
@@ -87,7 +87,7 @@ impl Bond {
         (sigma, tau)
     }
 
-    /// Incremental update over one step (spec §2.2), then the strength check (spec §2.3).
+    /// Incremental update over one step (docs/physics.md §2.2), then the strength check (docs/physics.md §2.3).
     /// Returns the force on B and the bond moment on B; both are zero once the bond breaks,
     /// in which case `state` becomes [`BROKE_TENSION`] or [`BROKE_SHEAR`].
     ///
@@ -123,7 +123,7 @@ impl Bond {
     }
 }
 
-/// One bond that ended: the break log (spec §2.3, issue "The break log").
+/// One bond that ended: the break log (docs/physics.md §2.3, issue "The break log").
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct BreakEvent {
     /// Simulated time (s).

@@ -1,8 +1,8 @@
 //! Contact geometry (shared by the linear contact and the parallel bond) and the linear
-//! contact law with Coulomb friction (spec §1.2).
+//! contact law with Coulomb friction (docs/physics.md §1.2).
 //!
 //! As in YADE, the geometry of a pair is computed apart from the law that turns it into
-//! force. Sign conventions (spec "Conventions"): the normal `n` points from ball A to ball B,
+//! force. Sign conventions (docs/physics.md §0, conventions): the normal `n` points from ball A to ball B,
 //! overlap `U > 0` means interpenetration, and the normal force is positive in compression.
 
 use glam::DVec3;
@@ -55,7 +55,7 @@ pub fn pair_geometry(
 }
 
 /// Rotates a vector that lay in the previous contact plane into the plane normal to `n`,
-/// keeping its magnitude (spec §1.2 step 1; also used for bond shear force and bending moment).
+/// keeping its magnitude (docs/physics.md §1.2 step 1; also used for bond shear force and bending moment).
 #[inline(always)]
 pub fn rotate_into_plane(v: DVec3, n: DVec3) -> DVec3 {
     let p = v - n * v.dot(n);
@@ -94,10 +94,10 @@ pub struct LinearParams {
 }
 
 /// Linear contact law for a touching pair (`g.overlap ≥ 0`): updates the stored shear force
-/// `fs` and returns the total force on ball B (spec §1.2).
+/// `fs` and returns the total force on ball B (docs/physics.md §1.2).
 ///
 /// The normal force is absolute, `Kn U`; the shear force is incremental, rotated into the
-/// current contact plane and capped at `μ Fn`. Dashpot forces (spec §1.4) are added after
+/// current contact plane and capped at `μ Fn`. Dashpot forces (docs/physics.md §1.4) are added after
 /// the slip test and never enter the shear history, so they cannot make the linear part tensile.
 #[inline(always)]
 pub fn linear_force(fs: &mut DVec3, g: &PairGeometry, p: &LinearParams, dt: f64) -> DVec3 {

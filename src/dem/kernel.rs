@@ -1,4 +1,4 @@
-//! The linear contact kernel, vectorised across pairs (issue 7).
+//! The linear contact kernel, vectorised across pairs.
 //!
 //! The contact pass is bound by arithmetic (about 110 flops per listed pair), and a pair at a
 //! time leaves the vector units idle. Here pairs are processed in blocks of [`LANES`]: a
@@ -355,7 +355,7 @@ unsafe fn bond_lanes(
         let (vsx, vsy, vsz) = g.vs;
         let (dwx, dwy, dwz) = g.dw;
         let vn = g.vn;
-        // bond update (spec §2.2)
+        // bond update (docs/physics.md §2.2)
         let r = q.radius;
         let r2 = r * r;
         let area = pi * r2;
@@ -373,7 +373,7 @@ unsafe fn bond_lanes(
         let (mx0, my0, mz0) = rotate(q.mb.x, q.mb.y, q.mb.z, nx, ny, nz);
         let kni = q.kn * inertia;
         let (mbx, mby, mbz) = (mx0 - bx * kni, my0 - by * kni, mz0 - bz * kni);
-        // strength check (spec §2.3)
+        // strength check (docs/physics.md §2.3)
         let mb_len = (mbx * mbx + mby * mby + mbz * mbz).sqrt();
         let fs_len = (fsx * fsx + fsy * fsy + fsz * fsz).sqrt();
         let mt_len = (mtx * mtx + mty * mty + mtz * mtz).sqrt();
@@ -451,7 +451,7 @@ fn bond_blocks_impl(p: &Particles, bonds: &mut [Bond], out: &mut [PairOut], dt: 
 }
 
 simd_dispatch! {
-    /// Parallel-bond forces and moments of `bonds` (spec §2.2–2.3), vectorised across bonds
+    /// Parallel-bond forces and moments of `bonds` (docs/physics.md §2.2–2.3), vectorised across bonds
     /// and bitwise equal to the scalar `bond_pair` of `sim.rs`: a bond that is not intact, or
     /// whose centres coincide, is left as it is with zero outputs; one that breaks keeps its
     /// last state with its new `state` and zero outputs. Returns how many broke.

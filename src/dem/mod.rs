@@ -1,4 +1,4 @@
-//! The discrete element engine (spec §1–§4.2): balls with linear frictional contacts,
+//! The discrete element engine (docs/physics.md §1–§4.2): balls with linear frictional contacts,
 //! parallel bonds that break in tension or shear, rigid walls with servo control, PFC local
 //! damping and the centred-difference time integration.
 //!
@@ -7,7 +7,7 @@
 //! threads: per-pair forces are computed in parallel and then summed per ball in ascending
 //! order of the partner's id.
 //!
-//! ## Performance (issue 7)
+//! ## Performance
 //!
 //! What makes the step fast, without changing what it computes:
 //! - **Vectorised contact kernel** ([`kernel`]): the linear contact law runs on blocks of

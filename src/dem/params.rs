@@ -1,12 +1,12 @@
 //! Parameter structs of the DEM engine, one per physical part, each with the paper's
-//! value (Table 2) or the spec's choice as its default.
+//! value (Table 2) or the model's choice (docs/physics.md §9) as its default.
 
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
 use super::DemError;
 
-/// How ball contact stiffness is obtained (spec §1.1).
+/// How ball contact stiffness is obtained (docs/physics.md §1.1).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub enum Stiffness {
     /// PFC 4 convention: each ball carries `kn = 4 R E_c`, `ks = (ks/kn) kn`, and the two
@@ -40,7 +40,7 @@ impl Stiffness {
     }
 }
 
-/// Ball material: the linear contact model's parameters (spec §1, Table 2).
+/// Ball material: the linear contact model's parameters (docs/physics.md §1, Table 2).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct BallMaterial {
     /// Grain density (kg/m³); Table 2: 2650.
@@ -82,7 +82,7 @@ impl BallMaterial {
     }
 }
 
-/// Parallel-bond material (Potyondy & Cundall 2004; spec §2, Table 2).
+/// Parallel-bond material (Potyondy & Cundall 2004; docs/physics.md §2, Table 2).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct BondMaterial {
     /// Bond modulus `Ē_c` (Pa); `k̄n = Ē_c / (RA + RB)`. Table 2: 20 GPa.
@@ -119,13 +119,13 @@ impl BondMaterial {
 /// Engine parameters: damping, time step, neighbour search, stability guard.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct DemParams {
-    /// PFC local non-viscous damping coefficient α (spec §1.4); default 0.7.
+    /// PFC local non-viscous damping coefficient α (docs/physics.md §1.4); default 0.7.
     pub local_damping: f64,
-    /// Critical-damping ratio of the optional normal contact dashpot (spec §1.4); default 0 (off).
+    /// Critical-damping ratio of the optional normal contact dashpot (docs/physics.md §1.4); default 0 (off).
     pub viscous_normal: f64,
     /// Critical-damping ratio of the optional shear contact dashpot; default 0 (off).
     pub viscous_shear: f64,
-    /// Safety factor on the critical time step (spec §3); default 0.8.
+    /// Safety factor on the critical time step (docs/physics.md §3); default 0.8.
     pub timestep_safety: f64,
     /// Verlet skin (m): pairs closer than `RA + RB + skin` are listed; the list is rebuilt
     /// when any ball or wall has moved more than `skin/2`. Default 0.1 mm.

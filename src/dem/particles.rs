@@ -33,7 +33,7 @@ pub struct Particles {
     pub inertia: Vec<f64>,
     /// Physical mass = density × volume (kg): used for gravity and mass accounting.
     pub true_mass: Vec<f64>,
-    /// Per-ball normal spring stiffness (N/m), springs in series at a contact (spec §1.1).
+    /// Per-ball normal spring stiffness (N/m), springs in series at a contact (docs/physics.md §1.1).
     pub kn: Vec<f64>,
     /// Per-ball shear spring stiffness (N/m).
     pub ks: Vec<f64>,

@@ -1,4 +1,4 @@
-//! The simulation state and its one `step()` (DESIGN "The step").
+//! The simulation state and its one `step()` (after PFC's cycle, docs/physics.md §1.5).
 
 use std::collections::HashSet;
 use std::time::Instant;
@@ -66,7 +66,7 @@ pub(crate) enum Outputs {
     Overwritten,
 }
 
-/// Ratio of unbalanced to contact force (spec §4.3).
+/// Ratio of unbalanced to contact force (docs/physics.md §4.3).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct EquilibriumRatio {
     /// Mean unbalanced force / mean contact force; the paper's criterion is < 0.01.
@@ -193,7 +193,7 @@ impl Simulation {
     }
 
     /// Sets every ball's radius (by index), with mass, inertia and stiffness to match
-    /// `mat` (radius expansion, spec §4.1). Density scaling is undone.
+    /// `mat` (radius expansion, docs/physics.md §4.1). Density scaling is undone.
     pub fn set_radii(&mut self, radii: &[f64], mat: &BallMaterial) -> Result<(), DemError> {
         mat.validate()?;
         if radii.len() != self.particles.len() {
@@ -230,7 +230,7 @@ impl Simulation {
         &mut self.rng
     }
 
-    /// Sets the time step; refuses one above the critical time step (spec §3).
+    /// Sets the time step; refuses one above the critical time step (docs/physics.md §3).
     pub fn set_timestep(&mut self, dt: f64) -> Result<(), DemError> {
         positive("dt", dt)?;
         self.ensure_lists(Outputs::Zero);
@@ -247,7 +247,7 @@ impl Simulation {
         self.dt = dt;
     }
 
-    /// Recomputes the time step as `safety × critical` (spec §3) and returns it.
+    /// Recomputes the time step as `safety × critical` (docs/physics.md §3) and returns it.
     pub fn update_timestep(&mut self) -> f64 {
         self.ensure_lists(Outputs::Zero);
         self.dt = self.params.timestep_safety * self.critical_timestep();
@@ -369,7 +369,8 @@ impl Simulation {
 
     /// Advances the state by one time step.
     ///
-    /// Stages (DESIGN "The step"): 1 neighbours, 2 contacts, 3 bonds, 4 walls, 5 gather,
+    /// Stages (PFC's cycle, docs/physics.md §1.5): 1 neighbours, 2 contacts, 3 bonds,
+    /// 4 walls, 5 gather,
     /// 6 body forces, 7 damping + motion, then the walls move. Fails, leaving the state
     /// as it was at the failure, when a ball's speed becomes non-finite or exceeds
     /// `params.max_speed`.
@@ -514,7 +515,7 @@ impl Simulation {
         Ok(())
     }
 
-    /// Servo control (spec §4.2) or set speed, then move each wall.
+    /// Servo control (docs/physics.md §4.2) or set speed, then move each wall.
     fn move_walls(&mut self) {
         let dt = self.dt;
         for (w, &area) in self.walls.iter_mut().zip(&self.scratch.areas) {
@@ -560,7 +561,7 @@ impl Simulation {
     }
 
     /// Installs a parallel bond between balls `ia` and `ib` (indices) with radius multiplier
-    /// `multiplier` (spec §2.1), stress-free (P&C's zero reference state).
+    /// `multiplier` (docs/physics.md §2.1), stress-free (P&C's zero reference state).
     pub fn install_bond(
         &mut self,
         ia: usize,
@@ -606,7 +607,7 @@ impl Simulation {
     /// Bonds exactly `round(fraction × N)` of the N ball–ball contacts with a gap of at most
     /// `gap_tolerance` (m) that are not bonded yet, chosen uniformly at random with the
     /// engine's seeded RNG; each bond's radius multiplier is drawn from U(λ_min, λ_max)
-    /// (spec §2.4–§2.5). Returns the number of bonds installed.
+    /// (docs/physics.md §2.4–§2.5). Returns the number of bonds installed.
     pub fn bond_random_contacts(
         &mut self,
         fraction: f64,
@@ -728,7 +729,7 @@ impl Simulation {
         Ok(mass)
     }
 
-    /// Scales the stiffness of the marked balls by `factor` (drilling, spec §4.4): their
+    /// Scales the stiffness of the marked balls by `factor` (drilling, docs/physics.md §4.4): their
     /// `kn`, `ks`, the stored shear force of their contacts in proportion to the new shear
     /// stiffness, and for each intact bond touching them its stiffness, stored force and
     /// moment, and strengths, so that the bond unloads without breaking spuriously.
@@ -835,7 +836,7 @@ impl Simulation {
         self.rebuild(Outputs::Zero);
     }
 
-    /// Mean and maximum unbalanced force over the mean contact force (spec §4.3), from the
+    /// Mean and maximum unbalanced force over the mean contact force (docs/physics.md §4.3), from the
     /// last step's forces.
     pub fn equilibrium_ratio(&self) -> EquilibriumRatio {
         let p = &self.particles;
@@ -1021,7 +1022,7 @@ impl Fnv {
     }
 }
 
-/// Contact point of balls a and b as in spec §1.2 (also for separated bonded balls).
+/// Contact point of balls a and b as in docs/physics.md §1.2 (also for separated bonded balls).
 pub(crate) fn contact_point(p: &Particles, a: usize, b: usize) -> DVec3 {
     let d = p.pos[b] - p.pos[a];
     let dist = d.length();
@@ -1248,8 +1249,8 @@ fn sign(v: DVec3) -> DVec3 {
     DVec3::new(s(v.x), s(v.y), s(v.z))
 }
 
-/// Stage 7: local non-viscous damping (spec §1.4) and the centred-difference update
-/// (spec §1.5). Tracks the largest displacement since the last rebuild and the first
+/// Stage 7: local non-viscous damping (docs/physics.md §1.4) and the centred-difference update
+/// (docs/physics.md §1.5). Tracks the largest displacement since the last rebuild and the first
 /// unstable ball (by index, so the report does not depend on the thread count).
 fn motion_stage(p: &mut Particles, pos0: &[DVec3], alpha: f64, dt: f64, vmax: f64) -> MotionReport {
     const CHUNK: usize = 4096;
@@ -1304,8 +1305,8 @@ struct GatherInputs<'a> {
 /// Stages 5–7 in one parallel pass over blocks of balls. For each ball, in this order:
 /// the sum of its pair then bond entries in partner-id order (deterministic), each wall's
 /// force in wall order, then `+= body + g·m` (stage 5 and 6); `force` and `moment` are
-/// stored. Then local non-viscous damping (spec §1.4) and the centred-difference update
-/// (spec §1.5). Tracks the largest displacement since the last rebuild and the first
+/// stored. Then local non-viscous damping (docs/physics.md §1.4) and the centred-difference update
+/// (docs/physics.md §1.5). Tracks the largest displacement since the last rebuild and the first
 /// unstable ball (by index, so the report does not depend on the thread count).
 fn gather_motion_stage(
     p: &mut Particles,

@@ -1,11 +1,11 @@
-//! Critical time step and density scaling (spec §3).
+//! Critical time step and density scaling (docs/physics.md §3).
 
 use super::contact::series;
 use super::sim::{contact_point, Outputs, Simulation};
 use super::DemError;
 
 impl Simulation {
-    /// Per-ball translational and rotational stiffness (spec §3): contacts in touch, intact
+    /// Per-ball translational and rotational stiffness (docs/physics.md §3): contacts in touch, intact
     /// bonds and touching walls. A ball with nothing touching it gets its own `kn` as floor.
     fn ball_stiffness(&self) -> (Vec<f64>, Vec<f64>) {
         let p = &self.particles;
@@ -53,7 +53,7 @@ impl Simulation {
         (kt, kr)
     }
 
-    /// `Δt_crit = min_i min(sqrt(m_i/k_tran,i), sqrt(I_i/k_rot,i))` (spec §3), with the
+    /// `Δt_crit = min_i min(sqrt(m_i/k_tran,i), sqrt(I_i/k_rot,i))` (docs/physics.md §3), with the
     /// inertial (possibly density-scaled) masses. Infinite when nothing bounds it.
     pub fn critical_timestep(&mut self) -> f64 {
         self.ensure_lists(Outputs::Zero);
@@ -71,7 +71,7 @@ impl Simulation {
         dt
     }
 
-    /// Density scaling (PFC 4 `SET dt dscale`, spec §3): sets each ball's inertial mass and
+    /// Density scaling (PFC 4 `SET dt dscale`, docs/physics.md §3): sets each ball's inertial mass and
     /// inertia so that its safe step is `dt_target`, and sets the time step to it. Only for
     /// quasi-static stages (generation, compaction, drilling), never where fluid flows.
     pub fn scale_density(&mut self, dt_target: f64) -> Result<(), DemError> {

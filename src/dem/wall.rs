@@ -1,6 +1,6 @@
 //! Rigid walls: planes of any orientation and vertical cylinders, each with its own
-//! stiffness, moved at a set speed or by a servo to a target normal stress (spec §1.3, §4.2).
-//! Walls are frictionless [PAPER]: their force on a ball is normal and passes through the
+//! stiffness, moved at a set speed or by a servo to a target normal stress (docs/physics.md §1.3, §4.2).
+//! Walls are frictionless (the paper): their force on a ball is normal and passes through the
 //! centre, so it exerts no moment.
 
 use glam::{DVec2, DVec3};
@@ -36,7 +36,7 @@ pub enum WallArea {
     CylinderSide([usize; 2]),
 }
 
-/// Servo control of the wall's normal stress (spec §4.2).
+/// Servo control of the wall's normal stress (docs/physics.md §4.2).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Servo {
     /// Target normal stress (Pa), compression positive.
@@ -61,7 +61,7 @@ impl Servo {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Wall {
     pub shape: WallShape,
-    /// Wall normal stiffness (N/m), in series with the ball's `kn` (spec §1.3).
+    /// Wall normal stiffness (N/m), in series with the ball's `kn` (docs/physics.md §1.3).
     pub kn: f64,
     pub area: WallArea,
     /// Speed normal to the wall, positive into the sample (m/s); ignored under servo.

@@ -1,10 +1,10 @@
-//! Transient compressible Darcy flow on the cylindrical grid (paper Eq. 1–4, spec §6.1, §6.3).
+//! Transient compressible Darcy flow on the cylindrical grid (paper Eq. 1–4, docs/physics.md §6.1, §6.3).
 //!
 //! ```text
 //! ∇·((k/μ)∇P) = ∂φ/∂t + φ C_f ∂P/∂t
 //! ```
 //!
-//! **Discretisation** (spec §6.3, [CHOICE]): vertex-centred finite volume. Each node owns the
+//! **Discretisation** (docs/physics.md §6.3, (choice)): vertex-centred finite volume. Each node owns the
 //! eighth of every adjacent block nearest to it (radial split at the arithmetic mid-radius).
 //! Every block contributes a two-point flux on each of its 12 edges, with its own k_b:
 //!
@@ -40,7 +40,7 @@ use super::grid::Grid;
 use super::shape::PressureField;
 use super::{check_len, FlowError};
 
-/// Which porosity-rate source `∂φ/∂t` enters the flow equation (spec §6.3, [AMBIG/CHOICE]).
+/// Which porosity-rate source `∂φ/∂t` enters the flow equation (docs/physics.md §6.3, [AMBIG/CHOICE]).
 ///
 /// The caller passes per-block rates in [`BlockRates`]; the mode decides which one is used.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -48,7 +48,7 @@ use super::{check_len, FlowError};
 pub enum PorosityRateSource {
     /// Uses [`BlockRates::porosity_rate`]: the total measured rate, e.g.
     /// `(φ^m − φ^{m−1})/Δt_f`, including porosity created by removed grains. Can produce a
-    /// spurious suction spike when a block sands (spec §6.3); a sensitivity case.
+    /// spurious suction spike when a block sands (docs/physics.md §6.3); a sensitivity case.
     Full,
     /// Uses `(1 − φ_b) ε̇_v` from [`BlockRates::strain_rate`] (the measurement sphere's
     /// volumetric strain rate, dilation positive). This is the exact porosity rate of a
@@ -112,7 +112,7 @@ struct VolumePart {
 
 const NONE: usize = usize::MAX;
 
-/// Implicit Darcy solver for one grid geometry (spec §6.3). Holds the sparsity pattern,
+/// Implicit Darcy solver for one grid geometry (docs/physics.md §6.3). Holds the sparsity pattern,
 /// the symbolic Cholesky factorisation and all work arrays, so repeated steps do not allocate.
 pub struct DarcySolver {
     nr: usize,
@@ -162,7 +162,7 @@ impl DarcySolver {
             }
         }
 
-        // Geometry of every block's 12 edges and 8 corner volumes (spec §6.3).
+        // Geometry of every block's 12 edges and 8 corner volumes (docs/physics.md §6.3).
         let (r, z, dth) = (grid.radii(), grid.z_nodes(), grid.dtheta());
         let mut edges = Vec::with_capacity(12 * grid.n_blocks());
         let mut parts = Vec::with_capacity(8 * grid.n_blocks());
@@ -294,7 +294,7 @@ impl DarcySolver {
         self.rhs.len()
     }
 
-    /// Control-volume volume of every node (m³), Σ of its block parts (spec §6.3).
+    /// Control-volume volume of every node (m³), Σ of its block parts (docs/physics.md §6.3).
     pub fn node_volumes(&self) -> Vec<f64> {
         let mut v = vec![0.0; self.n_nodes];
         for p in &self.parts {
@@ -303,7 +303,7 @@ impl DarcySolver {
         v
     }
 
-    /// One backward-Euler step of length `dt` (s) (spec §6.3). On entry `field.nodal` holds
+    /// One backward-Euler step of length `dt` (s) (docs/physics.md §6.3). On entry `field.nodal` holds
     /// P^m; on success it holds P^{m+1}, with `p_inner`/`p_outer` on the boundary nodes and
     /// stored in the field. On error `field` is left unchanged (the last good state).
     ///

@@ -1,4 +1,4 @@
-//! Cylindrical flow grid (spec §6.2).
+//! Cylindrical flow grid (docs/physics.md §6.2).
 //!
 //! Blocks `(i, j, k)` span `[r_i, r_{i+1}] × [θ_j, θ_{j+1}] × [z_k, z_{k+1}]` with
 //! `i < nr`, `j < nθ`, `k < nz`. Nodes `(i, j, k)` sit at `(r_i, θ_j, z_k)` with `i ≤ nr`,
@@ -16,7 +16,7 @@ use super::darcy::PorosityRateSource;
 use super::FlowError;
 use crate::units::{CENTIPOISE, DARCY, MM, MPA};
 
-/// Radial node spacing (spec §6.2, [CHOICE]).
+/// Radial node spacing (docs/physics.md §6.2, (choice)).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum RadialSpacing {
@@ -28,7 +28,7 @@ pub enum RadialSpacing {
 }
 
 /// Parameters of the flow model: grid geometry, initial block properties, fluid and
-/// boundary pressures. SI units. [`Default`] is the paper's sanding box (spec §0, §8.2).
+/// boundary pressures. SI units. [`Default`] is the paper's sanding box (docs/physics.md §0, §8.2).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct FlowParams {
@@ -62,7 +62,7 @@ pub struct FlowParams {
     pub p_inner: f64,
     /// Outer boundary pressure P0 (Pa), the case variable. Default 0.5 MPa (paper §4.2).
     pub p_outer: f64,
-    /// Which ∂φ/∂t source enters the flow equation (spec §6.3). Default `deformation_only`.
+    /// Which ∂φ/∂t source enters the flow equation (docs/physics.md §6.3). Default `deformation_only`.
     pub porosity_rate_source: PorosityRateSource,
 }
 
@@ -182,7 +182,7 @@ pub struct BlockExtent {
     pub z: [f64; 2],
 }
 
-/// A point located inside a block, with its local coordinates ξ, η, ζ ∈ [0, 1] (spec §6.4).
+/// A point located inside a block, with its local coordinates ξ, η, ζ ∈ [0, 1] (docs/physics.md §6.4).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BlockLocation {
     /// Block indices (i, j, k).
@@ -208,7 +208,7 @@ pub enum Location {
     Outside,
 }
 
-/// The cylindrical grid with its block properties (spec §6.2).
+/// The cylindrical grid with its block properties (docs/physics.md §6.2).
 #[derive(Debug, Clone)]
 pub struct Grid {
     params: FlowParams,
@@ -327,7 +327,7 @@ impl Grid {
             z: [self.z_nodes[k], self.z_nodes[k + 1]],
         }
     }
-    /// Cartesian centre of block `b`: the mid-point of its (r, θ, z) ranges [CHOICE].
+    /// Cartesian centre of block `b`: the mid-point of its (r, θ, z) ranges (choice).
     /// This is where a block's measurement sphere goes (paper §2.3).
     pub fn block_centre(&self, b: usize) -> DVec3 {
         let e = self.block_extent(b);
@@ -365,7 +365,7 @@ impl Grid {
     }
 
     /// Locates a point: borehole, outside R0, or block plus local coordinates. z is clamped
-    /// into `[z0, z0 + h]`; θ wraps periodically (spec §6.4).
+    /// into `[z0, z0 + h]`; θ wraps periodically (docs/physics.md §6.4).
     pub fn locate(&self, p: DVec3) -> Location {
         let (r, theta, z) = self.cylindrical(p);
         let (ri, r0) = (self.params.r_inner, self.params.r_outer);
@@ -432,7 +432,7 @@ impl Grid {
         }
     }
 
-    /// The eight node indices of block `b` in the paper's order (spec §6.4): 1 (r1,θ1,z1),
+    /// The eight node indices of block `b` in the paper's order (docs/physics.md §6.4): 1 (r1,θ1,z1),
     /// 2 (r2,θ1,z1), 3 (r2,θ2,z1), 4 (r1,θ2,z1), then 5–8 the same at z2.
     pub fn block_nodes(&self, b: usize) -> [usize; 8] {
         let [i, j, k] = self.block_ijk(b);
@@ -495,7 +495,7 @@ mod tests {
             assert_eq!(g.node_index(i, j, k), n);
         }
         assert_eq!(g.node_index(3, 18, 1), g.node_index(3, 0, 1));
-        // Box default: first ring 8 → 10.0 mm (spec §6.2).
+        // Box default: first ring 8 → 10.0 mm (docs/physics.md §6.2).
         assert!((g.radii()[1] - 8e-3 * 7.5f64.powf(1.0 / 9.0)).abs() < 1e-15);
         assert!((g.radii()[1] * 1e3 - 10.0).abs() < 0.05);
     }

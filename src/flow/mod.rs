@@ -1,14 +1,14 @@
-//! Darcy flow on a cylindrical grid and its coupling quantities (spec §6).
+//! Darcy flow on a cylindrical grid and its coupling quantities (docs/physics.md §6).
 //!
 //! * [`grid`]: the nr × nθ × nz block grid between the borehole wall `Ri` and the outer flow
-//!   radius `R0` (spec §6.2), its parameters and their validation.
+//!   radius `R0` (docs/physics.md §6.2), its parameters and their validation.
 //! * [`darcy`]: transient compressible Darcy flow (paper Eq. 1–4), vertex-centred finite
-//!   volume with the log radial transmissibility and backward Euler (spec §6.1, §6.3).
+//!   volume with the log radial transmissibility and backward Euler (docs/physics.md §6.1, §6.3).
 //! * [`shape`]: trilinear (r, θ, z) pressure interpolation (paper Eq. 5–7, N7/N8 corrected,
-//!   spec §6.4).
+//!   docs/physics.md §6.4).
 //! * [`seepage`]: six-point seepage force on each ball (paper Eq. 8–12, sign corrected,
-//!   spec §6.5).
-//! * [`permeability`]: per-block permeability/porosity update (paper Eq. 13–16, spec §6.6).
+//!   docs/physics.md §6.5).
+//! * [`permeability`]: per-block permeability/porosity update (paper Eq. 13–16, docs/physics.md §6.6).
 //! * [`radial`]: closed-form steady radial inflow (paper Eq. 19) and its two-zone series form.
 //!
 //! Everything is SI inside: m, Pa, m², Pa·s, m³/s.

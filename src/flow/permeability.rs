@@ -1,10 +1,10 @@
-//! Per-block permeability and porosity update (paper §2.3, Eq. 13–16, Fig. 3; spec §6.6).
+//! Per-block permeability and porosity update (paper §2.3, Eq. 13–16, Fig. 3; docs/physics.md §6.6).
 //!
 //! * No sand left the block (N_end ≥ N_start) and it never sanded: Kozeny–Carman in the
 //!   Tortike form of Eq. 13, `k = k0 (1 + ε_v/φ0)³ / (1 + ε_v)`, from the accumulated
 //!   volumetric strain ε_v of Eq. 14 (dilation positive), guarded by ε_v ≥ −0.9 φ0; the flow
-//!   porosity is the measured one [CHOICE].
-//! * Otherwise (sanding branch, Eq. 16 with the spec's reading): at onset the state records
+//!   porosity is the measured one (choice).
+//! * Otherwise (sanding branch, Eq. 16 as read in docs/physics.md §6.6): at onset the state records
 //!   φ_full (measured porosity at the start of that iteration), k_on and φ_on (flow values at
 //!   onset). With `s = clamp((φ1 − φ_full)/(T − φ_full), 0, 1)`:
 //!   `k = max(k, k_on + (k_max − k_on) s)` and `φ = φ_on + (φ_assigned − φ_on) s` while
@@ -18,7 +18,7 @@ use serde::{Deserialize, Serialize};
 use super::FlowError;
 use crate::units::DARCY;
 
-/// Parameters of the update (spec §0, §6.6). [`Default`] is the paper's set.
+/// Parameters of the update (docs/physics.md §0, §6.6). [`Default`] is the paper's set.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct PermeabilityParams {
@@ -82,7 +82,7 @@ pub fn kozeny_carman(k0: f64, phi0: f64, eps_v: f64, guard: f64) -> f64 {
     k0 * (1.0 + e / phi0).powi(3) / (1.0 + e)
 }
 
-/// Flow state of one block across coupling iterations (spec §6.6).
+/// Flow state of one block across coupling iterations (docs/physics.md §6.6).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct BlockFlowState {
     /// Reference permeability k0 (m²): the value when the flow was switched on.
@@ -110,7 +110,7 @@ pub struct BlockFlowState {
 }
 
 impl BlockFlowState {
-    /// Reference state (k0, φ0, ε_v = 0), taken when the flow is first switched on [CHOICE].
+    /// Reference state (k0, φ0, ε_v = 0), taken when the flow is first switched on (choice).
     pub fn new(k0: f64, phi0: f64) -> Result<Self, FlowError> {
         if !(k0.is_finite() && k0 > 0.0) {
             return Err(invalid("k0", k0, "finite and > 0 (m²)"));

@@ -1,5 +1,5 @@
 //! Closed-form steady radial inflow (paper Eq. 19) and its two-zone series form, used to
-//! check the solver (spec §6.3, §8.2) and the sanded-ring estimate of issue 6.
+//! check the solver (docs/physics.md §6.3, §8.2) and the sanded-ring estimate.
 
 use std::f64::consts::PI;
 

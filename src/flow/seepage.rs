@@ -1,4 +1,4 @@
-//! Seepage force on each ball (paper Eq. 8–12, sign corrected; spec §6.5).
+//! Seepage force on each ball (paper Eq. 8–12, sign corrected; docs/physics.md §6.5).
 //!
 //! For a ball of centre x and radius R, with P sampled by the shape functions (§6.4) at the
 //! six points x ± R e_x, x ± R e_y, x ± R e_z:
@@ -9,7 +9,7 @@
 //!
 //! i.e. −V_ball ∇P with ∇P by central differences over 2R, exact for a linear field. The
 //! paper's Eq. 12 prints (P1 − P5) with P1 at +y, which points toward *higher* pressure; the
-//! physical force −∮P n dA points down the gradient (spec §11 item 5).
+//! physical force −∮P n dA points down the gradient (docs/physics.md §11 item 5).
 
 use glam::DVec3;
 use rayon::prelude::*;
@@ -20,7 +20,7 @@ use super::grid::Grid;
 use super::shape::PressureField;
 use super::{check_len, FlowError};
 
-/// Scaling of the six-point force (spec §6.5, [AMBIG/CHOICE], §11 item 6).
+/// Scaling of the six-point force (docs/physics.md §6.5, [AMBIG/CHOICE], §11 item 6).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum SeepageScale {

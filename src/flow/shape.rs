@@ -1,7 +1,7 @@
-//! Trilinear pressure interpolation in (r, θ, z) (paper Eq. 5–7, spec §6.4).
+//! Trilinear pressure interpolation in (r, θ, z) (paper Eq. 5–7, docs/physics.md §6.4).
 //!
 //! The paper's printed N7 and N8 carry (1 − ζ) and duplicate N3 and N4, which breaks the
-//! partition of unity at z = z2 (spec §11 item 1). The corrected set is used here:
+//! partition of unity at z = z2 (docs/physics.md §11 item 1). The corrected set is used here:
 //! N7 = ξηζ, N8 = (1 − ξ)ηζ.
 
 use glam::DVec3;
@@ -73,7 +73,7 @@ impl PressureField {
         check_len("nodal pressures", self.nodal.len(), grid.n_nodes())
     }
 
-    /// Interpolated pressure at a Cartesian point (spec §6.4): Pi for r < Ri, P0 for
+    /// Interpolated pressure at a Cartesian point (docs/physics.md §6.4): Pi for r < Ri, P0 for
     /// r > R0, else Σ N_a P_a over the containing block, with θ wrapped and z clamped.
     ///
     /// # Panics

@@ -1,7 +1,7 @@
-//! Calibration of micro-properties against macro-properties (issue 5): what a PFC user does
+//! Calibration of micro-properties against macro-properties: what a PFC user does
 //! by hand, trial and error on Table 2 until the synthetic tests give Table 1.
 //!
-//! **Method** [CHOICE]: a damped Gauss–Newton (Levenberg–Marquardt) search in the logarithm
+//! **Method** (choice): a damped Gauss–Newton (Levenberg–Marquardt) search in the logarithm
 //! of the chosen micro-properties, with residuals `w_k (m_k − t_k)/t_k` (relative error of
 //! each measured macro-property m_k against its target t_k, weight w_k). Log space because
 //! BPM macro-properties scale roughly as powers of the micro-properties (E with the moduli,
@@ -40,7 +40,7 @@ pub enum CalParam {
     Friction,
     /// ks/kn of contacts and bonds together (mainly sets ν).
     StiffnessRatio,
-    /// Fraction of contacts bonded (at most 1). Not in the issue's list, but with Table 2's
+    /// Fraction of contacts bonded (at most 1). Not a Table 1 target, but with Table 2's
     /// 30 % the bond network barely percolates and the strength hardly follows σ̄_c, τ̄_c.
     BondFraction,
 }

@@ -1,5 +1,5 @@
 //! Failure envelope: compression tests at several confinements on one packing, and the
-//! Mohr–Coulomb fit `σ1 = C0 + N σ3` (paper Eq. 17's form; spec's `MohrCoulomb`).
+//! Mohr–Coulomb fit `σ1 = C0 + N σ3` (paper Eq. 17's form; `analytical::MohrCoulomb`).
 
 use serde::{Deserialize, Serialize};
 

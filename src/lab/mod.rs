@@ -1,17 +1,17 @@
-//! The virtual laboratory (issue 5): unconfined and triaxial compression of a bonded
+//! The virtual laboratory: unconfined and triaxial compression of a bonded
 //! cylinder, the Mohr–Coulomb envelope from several confinements, and the calibration of
 //! micro-properties (paper Table 2) against macro-properties (paper Table 1, §3.2).
 //!
-//! A test follows the PFC practice of Potyondy & Cundall (2004) on the engine of spec §1–§4:
+//! A test follows the PFC practice of Potyondy & Cundall (2004) on the engine of docs/physics.md §1–§4:
 //!
 //! 1. **Packing** ([`prepare`]): [`specimen::generate`] grows a cylinder of balls (radii
-//!    U(0.4, 1.3) mm, Table 2) frictionless and seats it on servo walls at 1 MPa (spec §4.1).
+//!    U(0.4, 1.3) mm, Table 2) frictionless and seats it on servo walls at 1 MPa (docs/physics.md §4.1).
 //!    The packing does not depend on the micro-properties under test, so one packing serves
 //!    every test of an envelope and every evaluation of a calibration: differences between
 //!    them come from the properties alone, not from a new random packing.
 //! 2. **Material** (in [`compression_test_on`]): contact stiffness, friction and damping are
-//!    applied, the walls get `kn_w = 4 R_mean E_c` (spec §1.3), the specimen is re-seated,
-//!    and a fraction of the contacts is bonded ([`specimen::bond`], spec §2.4).
+//!    applied, the walls get `kn_w = 4 R_mean E_c` (docs/physics.md §1.3), the specimen is re-seated,
+//!    and a fraction of the contacts is bonded ([`specimen::bond`], docs/physics.md §2.4).
 //! 3. **Confinement**: for σ3 > 0 the cylinder wall and the platens are servoed to σ3
 //!    (isotropic, [`specimen::load`]). For an unconfined test the cylinder wall loses its
 //!    servo and is moved to three times its radius, so it can never touch the specimen [CHOICE:
@@ -19,12 +19,12 @@
 //!    specimen relaxes between fixed platens.
 //! 4. **Axial loading**: both platens move toward each other at a constant speed (strain
 //!    control) while the cylinder wall stays on its servo at σ3. The masses are
-//!    density-scaled (spec §3, allowed in quasi-static stages) so that every ball's safe time
+//!    density-scaled (docs/physics.md §3, allowed in quasi-static stages) so that every ball's safe time
 //!    step is [`TestParams::scaled_dt`]; the strain rate is therefore a strain per step in
 //!    disguise, and [`TestParams::strain_rate`] is quoted in that scaled time.
 //!
 //! **Quasi-static loading.** The default rate, 1.25 /s (1.25e-7 strain per step), is chosen
-//! by spec §4.3's criterion, recorded for every test ([`TestResult::unbalanced_ratio_mean`]):
+//! by docs/physics.md §4.3's criterion, recorded for every test ([`TestResult::unbalanced_ratio_mean`]):
 //! from the start of loading to the peak, the mean unbalanced force stays below 1 % of the
 //! mean contact force. The wave transit time (tens of steps across the specimen) is already
 //! tiny against the loading time (10⁵ steps), so this ratio is the binding limit. With
@@ -42,7 +42,7 @@
 //! Measured on the way (compression positive, geomechanics convention of the spec):
 //! axial stress = mean force of the two platens / initial cross-section; axial strain from
 //! the platen gap; radial strain from the cylinder wall's radius when confined, otherwise
-//! from the best-fit displacement gradient of all balls (as spec §5's strain rate, applied
+//! from the best-fit displacement gradient of all balls (as docs/physics.md §5's strain rate, applied
 //! to displacements); volumetric strain `εa + 2 εr`; bonds broken in tension and shear.
 //!
 //! E is the **secant** modulus from the start of axial loading to 50 % of the peak deviator
@@ -98,7 +98,7 @@ pub enum LabError {
 pub struct Material {
     /// Grain density (kg/m³); Table 2: 2650.
     pub density: f64,
-    /// Contact modulus E_c (Pa), PFC 4 convention `kn = 4 R E_c` (spec §1.1); Table 2: 7 GPa.
+    /// Contact modulus E_c (Pa), PFC 4 convention `kn = 4 R E_c` (docs/physics.md §1.1); Table 2: 7 GPa.
     pub contact_modulus: f64,
     /// ks/kn of the contacts; Table 2: 0.2.
     pub stiffness_ratio: f64,
@@ -112,12 +112,12 @@ pub struct Material {
     pub bond_tensile_strength: f64,
     /// Bond shear strength τ̄_c (Pa); Table 2: 900 MPa.
     pub bond_shear_strength: f64,
-    /// Fraction of contacts bonded; Table 2's "degree of bonding" 0.3 (spec §2.5).
+    /// Fraction of contacts bonded; Table 2's "degree of bonding" 0.3 (docs/physics.md §2.5).
     pub bond_fraction: f64,
-    /// Bond radius multiplier λ̄ ~ U(min, max) (paper §4.1; spec §2.1: min = 1e-3).
+    /// Bond radius multiplier λ̄ ~ U(min, max) (paper §4.1; docs/physics.md §2.1: min = 1e-3).
     pub radius_multiplier_min: f64,
     pub radius_multiplier_max: f64,
-    /// PFC local damping α (spec §1.4); 0.7.
+    /// PFC local damping α (docs/physics.md §1.4); 0.7.
     pub local_damping: f64,
 }
 
@@ -300,11 +300,11 @@ pub struct SpecimenParams {
     /// Radii U(r_min, r_max); Table 2: 0.4–1.3 mm.
     pub r_min: f64,
     pub r_max: f64,
-    /// Target porosity of the generation (spec §4.1: 0.36).
+    /// Target porosity of the generation (docs/physics.md §4.1: 0.36).
     pub porosity: f64,
     /// Seed of the packing and of the choice of bonded contacts.
     pub seed: u64,
-    /// Isotropic seating stress (Pa), spec §4.1 step 5: 1 MPa.
+    /// Isotropic seating stress (Pa), docs/physics.md §4.1 step 5: 1 MPa.
     pub seat_stress: f64,
 }
 
@@ -343,7 +343,7 @@ pub struct TestParams {
     pub confining: f64,
     /// Axial strain rate (1/s) in density-scaled time; the strain per step is
     /// `strain_rate × scaled_dt` (default 1.25 × 1e-7 = 1.25e-7). The default keeps the
-    /// loading quasi-static by spec §4.3 (unbalanced/contact force ratio < 1 % to the peak,
+    /// loading quasi-static by docs/physics.md §4.3 (unbalanced/contact force ratio < 1 % to the peak,
     /// see the module docs); 2.5 /s doubles the speed but reaches ~1 % on Table 2's UCS.
     pub strain_rate: f64,
     /// Time step of density scaling (s); every ball's mass is set so this is its safe step.
@@ -392,7 +392,7 @@ pub struct Sample {
     pub broken_tension: u64,
     pub broken_shear: u64,
     /// Mean unbalanced force / mean contact force after the last step of the sample window
-    /// (spec §4.3's quasi-static ratio; 0 for the first point).
+    /// (docs/physics.md §4.3's quasi-static ratio; 0 for the first point).
     #[serde(default)]
     pub unbalanced_ratio: f64,
 }
@@ -432,7 +432,7 @@ pub struct TestResult {
     pub strain_per_step: f64,
     pub loading_steps: u64,
     /// Mean and largest [`Sample::unbalanced_ratio`] from the start of loading to the peak:
-    /// the quasi-static check of spec §4.3 (PFC: the loading is quasi-static while the
+    /// the quasi-static check of docs/physics.md §4.3 (PFC: the loading is quasi-static while the
     /// unbalanced forces stay small against the contact forces).
     #[serde(default)]
     pub unbalanced_ratio_mean: f64,
@@ -510,7 +510,7 @@ pub struct Prepared {
     pub params: SpecimenParams,
 }
 
-/// Generates and seats the packing (spec §4.1 steps 1–5), frictionless growth, reference
+/// Generates and seats the packing (docs/physics.md §4.1 steps 1–5), frictionless growth, reference
 /// stiffness of Table 2 (the tested stiffness is applied per test).
 pub fn prepare(sp: &SpecimenParams) -> Result<Prepared, LabError> {
     let g = GenerationParams {
@@ -612,7 +612,7 @@ pub fn compression_test_on(prep: &Prepared, p: &TestParams) -> Result<TestResult
     scale_density(&mut spec, p.scaled_dt)?;
     cycle_to_equilibrium(&mut spec.sim, &crit)?;
 
-    // Bonds at the seating stress (spec §4.1 step 6).
+    // Bonds at the seating stress (docs/physics.md §4.1 step 6).
     let bonds = specimen::bond(
         &mut spec,
         &BondingParams {
@@ -761,7 +761,7 @@ pub fn compression_test_on(prep: &Prepared, p: &TestParams) -> Result<TestResult
     })
 }
 
-/// Density scaling (spec §3) with a floor: `Simulation::scale_density` gives a ball held
+/// Density scaling (docs/physics.md §3) with a floor: `Simulation::scale_density` gives a ball held
 /// only by a tiny bond (λ̄ near 1e-3) a tiny mass, which the next contact to form makes
 /// unstable; here no ball is lighter than `kn_i Δt²/f²` (its own spring, the floor the
 /// engine uses for a free ball), and the inertia not below `2/5 m R²`.
@@ -778,7 +778,7 @@ fn scale_density(spec: &mut Specimen, dt: f64) -> Result<(), LabError> {
 }
 
 /// Radial strain (compression positive) from the best-fit displacement gradient of the
-/// core balls `core` (indices): `L = (Σ ũ⊗x̃)(Σ x̃⊗x̃)⁻¹` (spec §5's fit, on displacements),
+/// core balls `core` (indices): `L = (Σ ũ⊗x̃)(Σ x̃⊗x̃)⁻¹` (docs/physics.md §5's fit, on displacements),
 /// εr = −(L_xx + L_yy)/2. The core excludes the surface layer, whose unbonded balls with
 /// no contact left drift away undamped once the cylinder wall is gone.
 fn radial_strain_fit(pos0: &[DVec3], pos: &[DVec3], core: &[usize]) -> f64 {

@@ -1,4 +1,4 @@
-//! Sphere–sphere intersection volume and measurement-sphere sizing (spec §5).
+//! Sphere–sphere intersection volume and measurement-sphere sizing (docs/physics.md §5).
 
 use std::f64::consts::PI;
 
@@ -9,7 +9,7 @@ pub fn ball_volume(r: f64) -> f64 {
 }
 
 /// Exact volume of the intersection of two spheres of radii `r1`, `r2` whose centres are a
-/// distance `d` apart (spec §5, V_∩).
+/// distance `d` apart (docs/physics.md §5, V_∩).
 ///
 /// * `d ≥ r1 + r2`: disjoint, 0.
 /// * `d ≤ |r1 − r2|`: the smaller sphere is contained, its volume.
@@ -31,7 +31,7 @@ pub fn sphere_intersection_volume(r1: f64, r2: f64, d: f64) -> f64 {
     PI * g * g * (d * d + 2.0 * d * s - 3.0 * diff * diff) / (12.0 * d)
 }
 
-/// How to size the measurement sphere of a cylindrical flow block (spec §5 "Size of the
+/// How to size the measurement sphere of a cylindrical flow block (docs/physics.md §5 "Size of the
 /// spheres", \[AMBIG\]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -45,7 +45,7 @@ pub enum SphereSizing {
 }
 
 /// Radius of the measurement sphere for a flow block of radial extent `dr`, centred at radius
-/// `r_c`, angular extent `dtheta` (radians) and height `dz` (spec §5).
+/// `r_c`, angular extent `dtheta` (radians) and height `dz` (docs/physics.md §5).
 ///
 /// The block is approximated by the box of edges (Δr, r_c Δθ, Δz).
 pub fn sphere_radius_for_block(

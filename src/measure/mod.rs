@@ -1,9 +1,9 @@
-//! Measurement spheres (spec §5): count, porosity, stress, strain rate, coordination.
+//! Measurement spheres (docs/physics.md §5): count, porosity, stress, strain rate, coordination.
 //!
 //! The DEM engine hands over plain slices ([`ParticleView`], [`ContactSample`],
 //! [`WallContactSample`]); nothing here depends on DEM types. A [`MeasureSet`] evaluates
 //! many spheres at once, either on the cheap path the flow coupling calls every ~10 DEM steps
-//! (count and velocity gradient, spec §6.6 Eq. 14) or on the full path (porosity, stress,
+//! (count and velocity gradient, docs/physics.md §6.6 Eq. 14) or on the full path (porosity, stress,
 //! coordination as well).
 //!
 //! Conventions (PFC): the set P of a sphere is the balls whose **centroid** lies strictly

@@ -1,4 +1,4 @@
-//! Evaluation of many measurement spheres over plain particle and contact slices (spec §5).
+//! Evaluation of many measurement spheres over plain particle and contact slices (docs/physics.md §5).
 
 use glam::{DMat3, DVec2, DVec3};
 use rayon::prelude::*;
@@ -16,11 +16,11 @@ pub struct ParticleView<'a> {
 }
 
 /// Contacts as the DEM engine reports them ([`crate::dem::Simulation::contact_samples`]):
-/// pass only active contacts (bonded, or overlap U ≥ 0, spec §5), since every sample counts
+/// pass only active contacts (bonded, or overlap U ≥ 0, docs/physics.md §5), since every sample counts
 /// in the coordination number.
 pub use crate::dem::{ContactSample, WallContactSample};
 
-/// A measurement sphere (spec §5).
+/// A measurement sphere (docs/physics.md §5).
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct MeasureSphere {
     pub centre: DVec3,
@@ -28,7 +28,7 @@ pub struct MeasureSphere {
 }
 
 /// The flow domain {r_inner ≤ r ≤ r_outer, z_min ≤ z ≤ z_max} about a vertical axis through
-/// `axis` (x, y), for the `clip_to_flow_domain` porosity option (spec §5 "Near-wall bias").
+/// `axis` (x, y), for the `clip_to_flow_domain` porosity option (docs/physics.md §5 "Near-wall bias").
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct FlowDomain {
     pub axis: DVec2,
@@ -60,11 +60,11 @@ impl FlowDomain {
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct MeasureOptions {
     /// Subtract the lens volume of ball–ball contacts whose point lies inside the sphere
-    /// (PFC 5+ form, default). `false` gives the PFC 4 form (spec §5,
+    /// (PFC 5+ form, default). `false` gives the PFC 4 form (docs/physics.md §5,
     /// `porosity_overlap_correction`).
     pub overlap_correction: bool,
     /// \[CHOICE, default `None`\] Measure porosity only on sphere ∩ flow domain, by quadrature
-    /// over about 10⁴ fixed sample points per sphere (spec §5). Spheres wholly inside the
+    /// over about 10⁴ fixed sample points per sphere (docs/physics.md §5). Spheres wholly inside the
     /// domain keep the exact formula.
     pub clip_to_flow_domain: Option<FlowDomain>,
     /// Cell edge of the ball index; `None` picks max(2 r_max, smallest R_m / 2).
@@ -81,12 +81,12 @@ impl Default for MeasureOptions {
     }
 }
 
-/// Result of the cheap path: what the flow coupling needs every ~10 DEM steps (spec §6.6).
+/// Result of the cheap path: what the flow coupling needs every ~10 DEM steps (docs/physics.md §6.6).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct CountAndStrainRate {
     /// N_ms: balls whose centroid is inside the sphere.
     pub count: u32,
-    /// Best-fit velocity gradient L; `None` when invalid (spec §5).
+    /// Best-fit velocity gradient L; `None` when invalid (docs/physics.md §5).
     pub velocity_gradient: Option<DMat3>,
 }
 
@@ -98,7 +98,7 @@ impl CountAndStrainRate {
     }
 }
 
-/// Result of the full path for one sphere (spec §5).
+/// Result of the full path for one sphere (docs/physics.md §5).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SphereMeasurement {
     /// N_ms: balls whose centroid is inside the sphere (the set P).
@@ -191,7 +191,7 @@ impl ContactTable {
     }
 }
 
-/// A set of measurement spheres evaluated together (spec §5, §6.6).
+/// A set of measurement spheres evaluated together (docs/physics.md §5, §6.6).
 ///
 /// Every call rebuilds the ball index (an O(N) counting sort, cheap next to the queries)
 /// unless a prebuilt [`BallIndex`] is passed to a `*_with_index` method. Spheres are evaluated
@@ -206,7 +206,7 @@ pub struct MeasureSet {
     unit_samples: Vec<DVec3>,
 }
 
-/// Target number of quadrature points per sphere for `clip_to_flow_domain` (spec §5).
+/// Target number of quadrature points per sphere for `clip_to_flow_domain` (docs/physics.md §5).
 const CLIP_SAMPLES: f64 = 1e4;
 
 fn unit_ball_samples() -> Vec<DVec3> {
@@ -366,7 +366,7 @@ impl MeasureSet {
         index.candidates(c, rm + index.r_max(), cand);
         cand.sort_unstable();
 
-        // Porosity terms (spec §5): every ball cut by the sphere, then lenses of contacts whose
+        // Porosity terms (docs/physics.md §5): every ball cut by the sphere, then lenses of contacts whose
         // point is inside. A contact is visited from its ball a only, so it counts once.
         let mut cut_volume = 0.0;
         let mut lens_volume = 0.0;
@@ -404,7 +404,7 @@ impl MeasureSet {
             _ => 1.0 - (cut_volume - lens_volume) / sphere_volume,
         };
 
-        // Stress and coordination over P (spec §5, PFC 4 form).
+        // Stress and coordination over P (docs/physics.md §5, PFC 4 form).
         let mut sum = DMat3::ZERO;
         let mut vol_p = 0.0;
         let (mut n_ball, mut n_wall) = (0usize, 0usize);

@@ -1,13 +1,13 @@
-//! Tensor helpers: best-fit velocity gradient (spec §5 "Strain rate") and stress components.
+//! Tensor helpers: best-fit velocity gradient (docs/physics.md §5 "Strain rate") and stress components.
 //!
 //! Conventions: glam matrices are column-major, `m.col(j)[i]` is the component (i, j).
 //! `outer(a, b)` is a ⊗ b with (a ⊗ b)_ij = a_i b_j.
 
 use glam::{DMat3, DVec2, DVec3};
 
-/// Fewest balls for which a strain rate is reported (spec §5: unreliable with ≤ 4 balls).
+/// Fewest balls for which a strain rate is reported (docs/physics.md §5: unreliable with ≤ 4 balls).
 pub const MIN_BALLS_FOR_STRAIN_RATE: usize = 5;
-/// Largest accepted condition number of the position moment matrix Σ x̃ ⊗ x̃ (spec §5).
+/// Largest accepted condition number of the position moment matrix Σ x̃ ⊗ x̃ (docs/physics.md §5).
 pub const MAX_CONDITION_NUMBER: f64 = 1e8;
 
 /// a ⊗ b.
@@ -54,7 +54,7 @@ pub fn symmetric_eigenvalues(m: DMat3) -> [f64; 3] {
 }
 
 /// Best-fit velocity gradient L minimising Σ |ṽ − L x̃|² over `n` balls whose position and
-/// velocity `get(k)` returns, k = 0..n in a fixed order (spec §5):
+/// velocity `get(k)` returns, k = 0..n in a fixed order (docs/physics.md §5):
 /// `L = (Σ ṽ ⊗ x̃)(Σ x̃ ⊗ x̃)⁻¹`, with x̃, ṽ relative to the means.
 ///
 /// `None` ("invalid") when n < 5 or the moment matrix has condition number > 1e8 (coplanar or
@@ -89,7 +89,7 @@ pub fn best_fit_velocity_gradient(
     Some(vx * xx.inverse())
 }
 
-/// Volumetric strain rate ε̇_v = tr(L) (dilation positive, spec §5 and Eq. 14).
+/// Volumetric strain rate ε̇_v = tr(L) (dilation positive, docs/physics.md §5 and Eq. 14).
 #[inline]
 pub fn volumetric_strain_rate(l: DMat3) -> f64 {
     l.x_axis.x + l.y_axis.y + l.z_axis.z
@@ -101,7 +101,7 @@ pub fn strain_rate_tensor(l: DMat3) -> DMat3 {
     symmetric_part(l)
 }
 
-/// Compression-positive stress σ_comp = −σ (spec §5; the measured σ is tension positive).
+/// Compression-positive stress σ_comp = −σ (docs/physics.md §5; the measured σ is tension positive).
 #[inline]
 pub fn compression_positive(sigma: DMat3) -> DMat3 {
     -sigma

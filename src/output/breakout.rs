@@ -1,4 +1,4 @@
-//! Breakout metrics (issue 9): how deep the failed zone is, what shape the breakout has, how
+//! Breakout metrics: how deep the failed zone is, what shape the breakout has, how
 //! the wellbore deformed and when sanding began.
 //!
 //! The paper reads these off its crack maps (Fig. 14, 20: a uniform failed ring at 60/60 MPa,
@@ -10,12 +10,12 @@
 //! **Direction and width from depth, not only counts.** A breakout lobe is deeper failure
 //! (Fig. 14c), which need not mean more cracks per degree; so the breakout azimuth and width
 //! come from the per-sector depth excess over the shallowest sector, and the count-based
-//! versions the issue describes are reported beside them (`*_counts_*`).
+//! versions are reported beside them (`*_counts_*`).
 //!
 //! **Frame.** Azimuths are measured in the horizontal plane from +x, counter-clockwise seen
 //! from +z, about the hole axis `(xc, yc)`, in degrees; sector `s` of [`N_SECTORS`] covers
 //! `[10 s, 10 s + 10)`. `sigma_h_max_azimuth_deg` gives the σ_H direction in the same frame
-//! (spec §7.2: breakouts form along σh, i.e. 90° from σ_H).
+//! (docs/physics.md §7.2: breakouts form along σh, i.e. 90° from σ_H).
 
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
@@ -44,7 +44,7 @@ pub struct HoleFrame {
     /// Largest radial gap (mm) between consecutive cracks of a sector that still counts as
     /// one failed zone attached to the hole ([`failed_zone_depth_mm`]). `sanding run` uses
     /// two mean ball diameters, 2 (r_min + r_max); infinite (the default here) attaches
-    /// every crack, which was the rule of the runs before session 5.
+    /// every crack.
     #[serde(default = "infinite")]
     pub depth_gap_mm: f64,
 }
@@ -160,8 +160,8 @@ pub fn angular_distribution(breaks: &[BreakPoint], hole: &HoleFrame) -> AngularD
 /// the farthest one so far is at most [`HoleFrame::depth_gap_mm`] (the first measured from
 /// the wall); the depth is the 90th-percentile radius of those attached cracks. The gap rule
 /// leaves out cracks that are not connected to the hole, such as those at the corners of a
-/// block against its rigid walls (session 4's block-aniso run had a 71.5 mm "depth" from
-/// them), and the percentile keeps a last stray crack within the gap from setting the depth.
+/// block against its rigid walls (without it, one paper-size block-aniso run read a 71.5 mm
+/// "depth" from them), and the percentile keeps a last stray crack within the gap from setting the depth.
 /// The paper reads the depth off its crack maps (Fig. 14), which ignores both by eye.
 pub fn failed_zone_depth_mm(breaks: &[BreakPoint], hole: &HoleFrame) -> Vec<f64> {
     let mut radii: Vec<Vec<f64>> = vec![Vec::new(); N_SECTORS];
@@ -318,7 +318,7 @@ pub fn depth_ratio(depth: &[f64], hole: &HoleFrame) -> f64 {
 
 /// Broken bonds (tension + shear) in the two 90° quadrants centred on the σh axis and in the
 /// two centred on the σ_H axis, `(n_h, n_H)`: every crack falls in one of them (a crack at
-/// exactly 45° counts for σ_H). The issue's "angular distribution of broken bonds" in two
+/// exactly 45° counts for σ_H). The angular distribution of broken bonds in two
 /// numbers: a V-shaped breakout along σh (paper Fig. 14c) puts most cracks in the σh
 /// quadrants, a uniform failed ring (Fig. 14a) splits them evenly.
 pub fn v_shape_counts(breaks: &[BreakPoint], hole: &HoleFrame) -> (usize, usize) {

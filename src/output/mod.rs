@@ -1,5 +1,5 @@
 //! The output layer: VTK files for ParaView ([`vtk`]), figures ([`plot`]), breakout metrics
-//! ([`breakout`]) and CSV helpers ([`table`]) (issue 9).
+//! ([`breakout`]) and CSV helpers ([`table`]).
 //!
 //! Everything here works from the plain data structs of this module, never from the DEM
 //! `Simulation`, so a run driver can fill them from memory during a run or from the CSV files
@@ -107,7 +107,7 @@ pub struct BondsFrame {
     pub pairs: Vec<[u32; 2]>,
 }
 
-/// Where and when a bond broke, and how (spec §2.3).
+/// Where and when a bond broke, and how (docs/physics.md §2.3).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct BreakPoint {
     /// Simulated time (s).
@@ -137,7 +137,7 @@ pub fn mode_code(mode: BreakMode) -> u8 {
     }
 }
 
-/// One row of `series.csv` as far as the figures and the onset metric need it (issue 8's
+/// One row of `series.csv` as far as the figures and the onset metric need it (the
 /// column names; other columns of the file are ignored when reading).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct SeriesRow {
@@ -178,7 +178,7 @@ pub struct RingProfile {
     pub sigma_theta_mpa: Vec<f64>,
 }
 
-/// The flow grid of one snapshot: geometry plus block values (spec §6.2).
+/// The flow grid of one snapshot: geometry plus block values (docs/physics.md §6.2).
 ///
 /// Blocks are ordered like [`Grid::block_index`]: radial index fastest, then θ, then z.
 #[derive(Debug, Clone, Default, PartialEq)]

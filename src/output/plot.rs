@@ -1,13 +1,13 @@
-//! Figures, PNG and SVG (issue 9), drawn with `plotters`:
+//! Figures, PNG and SVG, drawn with `plotters`:
 //!
 //! * [`SandFigure`]: cumulative produced sand and the sanding rate against time, with the
 //!   load steps marked (paper Fig. 16–19);
 //! * [`BreakSectionFigure`]: a horizontal section of the broken bonds, tension red and shear
 //!   blue, with the hole and the σ_H direction (paper Fig. 14, 20);
 //! * [`GridMapFigure`]: one z layer of the flow grid, blocks coloured by pressure,
-//!   permeability or porosity, with a colour bar (spec §6.2);
+//!   permeability or porosity, with a colour bar (docs/physics.md §6.2);
 //! * [`RingFigure`]: σr and σθ against radius from the rings of measurement spheres, with
-//!   the Risnes curves when given (paper §3.1, Fig. 15; spec §7.1).
+//!   the Risnes curves when given (paper §3.1, Fig. 15; docs/physics.md §7.1).
 //!
 //! Each figure is drawn twice from one generic routine: into an RGB buffer encoded by the
 //! `png` crate, and into an SVG string; both files are written atomically. Text uses the
@@ -42,6 +42,21 @@ fn register_font() {
 pub const TENSION_COLOUR: RGBColor = RGBColor(214, 39, 40);
 /// See [`TENSION_COLOUR`].
 pub const SHEAR_COLOUR: RGBColor = RGBColor(31, 87, 200);
+/// Crack maps with [`BreakPhases`]: bonds broken while the specimen was prepared (generated,
+/// compacted, loaded) light grey, while it was drilled and settled before the flow orange;
+/// those of the flow keep the paper's tension red and shear blue.
+pub const PREPARATION_COLOUR: RGBColor = RGBColor(175, 175, 175);
+/// See [`PREPARATION_COLOUR`].
+pub const DRILLING_COLOUR: RGBColor = RGBColor(240, 150, 20);
+
+/// When the phases of a run began (simulated time, s), to tell their breaks apart on a
+/// crack map: a break before `drill_start_s` is from preparation, one from then until
+/// `flow_start_s` from drilling (and the settling after it), one after from the flow.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BreakPhases {
+    pub drill_start_s: f64,
+    pub flow_start_s: f64,
+}
 
 const CAPTION: u32 = 30;
 const LABEL: u32 = 22;
@@ -383,6 +398,9 @@ pub struct BreakSectionFigure<'a> {
     pub z_range: (f64, f64),
     /// Half-width of the square view (mm).
     pub half_extent_mm: f64,
+    /// When drilling and flow began: with them, preparation and drilling breaks get their
+    /// own colours and only the flow's are drawn by mode; without, every break by mode.
+    pub phases: Option<BreakPhases>,
     /// Figure title.
     pub title: String,
 }
@@ -441,15 +459,59 @@ impl Figure for BreakSectionFigure<'_> {
         let h = &self.hole;
         let rel = |b: &BreakPoint| ((b.pos.x - h.center[0]) / MM, (b.pos.y - h.center[1]) / MM);
         let in_slab = |b: &&BreakPoint| b.pos.z >= self.z_range.0 && b.pos.z <= self.z_range.1;
-        for (mode, colour, name) in [
-            (BreakMode::Shear, SHEAR_COLOUR, "shear"),
-            (BreakMode::Tension, TENSION_COLOUR, "tension"),
-        ] {
+        // One series per class, drawn oldest first so that the flow's cracks stay on top.
+        type Class<'b> = (
+            Box<dyn Fn(&BreakPoint) -> bool + 'b>,
+            RGBColor,
+            &'static str,
+        );
+        let by_mode = |mode: BreakMode, after: f64| -> Box<dyn Fn(&BreakPoint) -> bool> {
+            Box::new(move |b: &BreakPoint| b.mode == mode && b.time >= after)
+        };
+        let classes: Vec<Class<'_>> = match self.phases {
+            None => vec![
+                (
+                    by_mode(BreakMode::Shear, f64::NEG_INFINITY),
+                    SHEAR_COLOUR,
+                    "shear",
+                ),
+                (
+                    by_mode(BreakMode::Tension, f64::NEG_INFINITY),
+                    TENSION_COLOUR,
+                    "tension",
+                ),
+            ],
+            Some(p) => vec![
+                (
+                    Box::new(move |b: &BreakPoint| b.time < p.drill_start_s),
+                    PREPARATION_COLOUR,
+                    "preparation",
+                ),
+                (
+                    Box::new(move |b: &BreakPoint| {
+                        b.time >= p.drill_start_s && b.time < p.flow_start_s
+                    }),
+                    DRILLING_COLOUR,
+                    "drilling",
+                ),
+                (
+                    by_mode(BreakMode::Shear, p.flow_start_s),
+                    SHEAR_COLOUR,
+                    "flow, shear",
+                ),
+                (
+                    by_mode(BreakMode::Tension, p.flow_start_s),
+                    TENSION_COLOUR,
+                    "flow, tension",
+                ),
+            ],
+        };
+        for (class, colour, name) in classes {
             let pts: Vec<(f64, f64)> = self
                 .breaks
                 .iter()
                 .filter(in_slab)
-                .filter(|b| b.mode == mode)
+                .filter(|b| class(b))
                 .map(rel)
                 .filter(|p| p.0.abs() <= e && p.1.abs() <= e)
                 .collect();
@@ -560,7 +622,7 @@ pub fn colour_map(t: f64) -> RGBColor {
 }
 
 /// One z layer of the flow grid seen from above, each polar block filled with the colour
-/// of its value, with a colour bar (spec §6.2; paper Fig. 11 shows the grid).
+/// of its value, with a colour bar (docs/physics.md §6.2; paper Fig. 11 shows the grid).
 #[derive(Debug, Clone)]
 pub struct GridMapFigure<'a> {
     /// The grid with its block values.
@@ -708,7 +770,7 @@ pub struct AnalyticalCurves {
 
 /// σr and σθ against radius from one ring profile, with analytical curves: the first set
 /// dashed, a second dotted (the TWC figures give Risnes with both readings of the outer
-/// stress, spec §7.1).
+/// stress, docs/physics.md §7.1).
 #[derive(Debug, Clone)]
 pub struct RingFigure<'a> {
     /// The DEM profile.
@@ -861,6 +923,8 @@ pub struct RunFigures<'a> {
     pub series: &'a [SeriesRow],
     /// Break points to map (the caller picks the time window, e.g. after drilling).
     pub breaks: &'a [BreakPoint],
+    /// When drilling and flow began, to colour the crack map by phase.
+    pub phases: Option<BreakPhases>,
     /// Hole axis, radius and σ_H azimuth.
     pub hole: HoleFrame,
     /// Slab of the crack map (m).
@@ -901,6 +965,7 @@ pub fn draw_all(dir: &Path, f: &RunFigures<'_>) -> Result<Vec<PathBuf>, OutputEr
             hole: f.hole,
             z_range: f.z_range,
             half_extent_mm: f.crack_half_extent_mm,
+            phases: f.phases,
             title: t(&format!(
                 "broken bonds, z = {:.1}–{:.1} mm",
                 z0 / MM,

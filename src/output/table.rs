@@ -35,15 +35,44 @@ pub fn write_csv<T: Serialize>(path: &Path, rows: &[T]) -> Result<(), OutputErro
     write_file(path, &bytes)
 }
 
-/// Reads every row of a CSV file with a header line.
+/// Reads every row of a CSV file with a header line. When `path` is missing but `path.gz`
+/// exists (a run folder kept compressed, as the committed reproduction is), that is read.
 pub fn read_csv<T: DeserializeOwned>(path: &Path) -> Result<Vec<T>, OutputError> {
-    let mut r = csv::Reader::from_path(path).map_err(|e| csv_err(path, e))?;
-    r.deserialize()
-        .collect::<Result<Vec<T>, _>>()
-        .map_err(|e| csv_err(path, e))
+    fn rows<T: DeserializeOwned, R: std::io::Read>(
+        mut r: csv::Reader<R>,
+        path: &Path,
+    ) -> Result<Vec<T>, OutputError> {
+        r.deserialize()
+            .collect::<Result<Vec<T>, _>>()
+            .map_err(|e| csv_err(path, e))
+    }
+    let gz = gz_path(path);
+    if !path.exists() && gz.exists() {
+        let f = std::fs::File::open(&gz).map_err(|e| csv_err(&gz, csv::Error::from(e)))?;
+        return rows(
+            csv::Reader::from_reader(flate2::read::GzDecoder::new(f)),
+            &gz,
+        );
+    }
+    rows(
+        csv::Reader::from_path(path).map_err(|e| csv_err(path, e))?,
+        path,
+    )
 }
 
-/// One row of `rings.csv` (issue 8).
+/// `path` with `.gz` appended.
+fn gz_path(path: &Path) -> std::path::PathBuf {
+    let mut s = path.as_os_str().to_owned();
+    s.push(".gz");
+    s.into()
+}
+
+/// Whether a table exists at `path`, plain or compressed (`path.gz`), for [`read_csv`].
+pub fn csv_exists(path: &Path) -> bool {
+    path.exists() || gz_path(path).exists()
+}
+
+/// One row of `rings.csv`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct RingRow {
     pub time_s: f64,
@@ -76,7 +105,7 @@ pub fn ring_profiles(rows: &[RingRow]) -> Vec<RingProfile> {
         .collect()
 }
 
-/// One row of `blocks.csv` (issue 8).
+/// One row of `blocks.csv`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct BlockRow {
     pub time_s: f64,

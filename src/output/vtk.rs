@@ -1,4 +1,4 @@
-//! VTK XML files for ParaView (issue 9): balls and the flow grid as `.vtu`, intact bonds and
+//! VTK XML files for ParaView: balls and the flow grid as `.vtu`, intact bonds and
 //! broken-bond points as `.vtp`, and one `.pvd` collection per kind so that ParaView plays a
 //! run as an animation.
 //!

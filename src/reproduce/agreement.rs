@@ -1,5 +1,5 @@
-//! The report's opening section (issue 10, "where we disagree with the paper, the report
-//! says so, and why if known"): each claim of the paper the issue lists, the paper's number,
+//! The report's opening section (where we disagree with the paper, the report
+//! says so, and why if known): each checked claim of the paper, the paper's number,
 //! ours, the criterion, and whether they agree. Every figure is computed here from the case
 //! folders; the criteria are the constants below, stated in the report beside each verdict.
 //! A reason is printed only when the numbers it rests on hold; otherwise "not known".
@@ -22,7 +22,7 @@ use super::{
 use crate::scenario::run::{before, flow_start_time_s, metrics_upto, preflow_metrics};
 use crate::scenario::Scenario;
 
-/// Two figures agree when their ratio lies within [1/FACTOR, FACTOR]: the issue's margin
+/// Two figures agree when their ratio lies within [1/FACTOR, FACTOR]: the margin
 /// for the DEM plastic width against Risnes, used for every depth and width.
 pub const FACTOR: f64 = 2.0;
 /// A V-shape ratio "clearly above 1" (anisotropic breakout along σh): at least this.
@@ -899,11 +899,44 @@ pub fn tally(cs: &[Check]) -> String {
     )
 }
 
+impl Verdict {
+    /// The verdict as the report's tables write it.
+    pub fn label(self) -> &'static str {
+        match self {
+            Verdict::Agrees => "agrees",
+            Verdict::Disagrees => "**disagrees**",
+            Verdict::NotRun => "not run",
+            Verdict::NoData => "no data",
+        }
+    }
+}
+
+/// The short results table of the README (`sanding reproduce --results-table`): each
+/// checked claim of the paper and its verdict on the finished cases under `out`, linked to
+/// the case's section of the report at `report` (a path as the README links it).
+pub fn results_table(out: &Path, report: &str) -> String {
+    let cs = checks(out);
+    let mut r = format!(
+        "**{}.**\n\n| case | the paper's claim | verdict |\n|---|---|---|\n",
+        tally(&cs)
+    );
+    for c in &cs {
+        r.push_str(&format!(
+            "| [{}]({report}#{}) | {} | {} |\n",
+            c.case,
+            c.case,
+            c.paper,
+            c.verdict.label()
+        ));
+    }
+    r
+}
+
 /// The agreement table in Markdown, with its counts.
 pub fn section(out: &Path) -> String {
     let cs = checks(out);
     let mut r = format!(
-        "## Agreement with the paper\n\nEach claim the issue lists, our figure and a stated \
+        "## Agreement with the paper\n\nEach checked claim of the paper, our figure and a stated \
          criterion (computed from the runs below; margins in `sanding::reproduce::agreement`). \
          **{}.** Block depths are the paper's dry figures, taken before the flow starts; the step-rate final steps \
          are compared over the same time from each step's start. A reason is given where the \
@@ -912,15 +945,15 @@ pub fn section(out: &Path) -> String {
         tally(&cs)
     );
     for c in &cs {
-        let v = match c.verdict {
-            Verdict::Agrees => "agrees",
-            Verdict::Disagrees => "**disagrees**",
-            Verdict::NotRun => "not run",
-            Verdict::NoData => "no data",
-        };
         r.push_str(&format!(
-            "| [{}](#{}) | {} | {} | {} | {v} | {} |\n",
-            c.case, c.case, c.paper, c.ours, c.criterion, c.why
+            "| [{}](#{}) | {} | {} | {} | {} | {} |\n",
+            c.case,
+            c.case,
+            c.paper,
+            c.ours,
+            c.criterion,
+            c.verdict.label(),
+            c.why
         ));
     }
     r.push('\n');

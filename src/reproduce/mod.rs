@@ -1,4 +1,4 @@
-//! `sanding reproduce` (issue 10): runs the paper's cases (spec §8.1) from the presets,
+//! `sanding reproduce`: runs the paper's cases (docs/physics.md §8.1) from the presets,
 //! full size or `--quick` (clearly labelled reduced versions), and writes `report.md`
 //! putting the paper's claim next to our number for each case. Cases run one at a time may
 //! be merged: a case whose folder already holds a `summary.json` is not run again, and an
@@ -21,7 +21,7 @@ pub const CASES: &[(&str, &str, &str)] = &[
     ("twc-dry", "Fig. 7", "plastic zone 2.6 mm (Risnes, 60 MPa dry); DEM σθ peak lower and smoother; both → 60 MPa at R0"),
     ("twc-flow", "Fig. 8", "plastic zone grows with flow at P0 = 10 MPa (Risnes ≈ 3.1 mm effective / 2.8 mm total reading)"),
     ("block-iso", "Fig. 14a-b, 16", "uniform circular breakout; plastic thickness 3 mm DEM vs 2.6 mm analytical"),
-    ("block-aniso", "Fig. 14c-d, 16", "V-shaped breakout along σh, 8 mm DEM (the paper's 7 mm analytical cannot be reproduced, spec §7.3); slightly more sand than isotropic"),
+    ("block-aniso", "Fig. 14c-d, 16", "V-shaped breakout along σh, 8 mm DEM (the paper's 7 mm analytical cannot be reproduced, docs/physics.md §7.3); slightly more sand than isotropic"),
     ("block-pressure-series", "Fig. 17", "produced mass grows with P0, with a jump from 10 to 15 MPa"),
     ("step-rate-58", "Fig. 18, 20", "sanding onset at σ' = 30 MPa; massive sanding at 58/20 MPa"),
     ("step-rate-65", "Fig. 19, 20", "much less sanding at 65/1 MPa than at 58/20"),
@@ -107,7 +107,7 @@ pub struct ReproduceOptions {
     /// Only these cases (comma separated preset names), in the report's order.
     pub only: Option<String>,
     /// Fraction (0, 1] of each load step's physical time (`max_time_s`) to run, for full cases
-    /// too long for one session (issue 10). The report labels the fraction and says what the
+    /// too long to run whole. The report labels the fraction and says what the
     /// whole length would take at the measured speed. `None` = the paper's full time.
     pub fraction: Option<f64>,
     /// Stop with a checkpoint after this many flow iterations in total of the current run
@@ -273,7 +273,9 @@ pub fn reanalyse_all(out: &Path) -> Result<usize, RunError> {
         };
         for d in runs {
             let toml = d.join("scenario.toml");
-            if !d.join("summary.json").exists() || !d.join("breaks.csv").exists() {
+            if !d.join("summary.json").exists()
+                || !crate::output::table::csv_exists(&d.join("breaks.csv"))
+            {
                 continue;
             }
             let Ok(text) = std::fs::read_to_string(&toml) else {
@@ -758,7 +760,7 @@ fn num(v: &serde_json::Value, k: &str) -> String {
 /// c = 4.3 MPa, φ = 46.5° is the paper's comparison.
 const TABLE2_ENVELOPE: &str = include_str!("../../docs/lab/envelope.json");
 
-/// (cohesion MPa, friction angle °) of [`TABLE2_ENVELOPE`].
+/// (cohesion MPa, friction angle °) of `TABLE2_ENVELOPE`.
 pub fn table2_strength() -> (f64, f64) {
     let v: serde_json::Value =
         serde_json::from_str(TABLE2_ENVELOPE).expect("docs/lab/envelope.json is valid JSON");
@@ -772,7 +774,7 @@ pub fn table2_strength() -> (f64, f64) {
 }
 
 /// The unconfined compressive strength (MPa) of the rock Table 2's micro-properties make: the
-/// σ3 = 0 test of [`TABLE2_ENVELOPE`].
+/// σ3 = 0 test of `TABLE2_ENVELOPE`.
 pub fn table2_ucs() -> Option<f64> {
     let v: serde_json::Value = serde_json::from_str(TABLE2_ENVELOPE).ok()?;
     v["tests"]
@@ -810,7 +812,7 @@ pub fn risnes_thickness(s: &Scenario, p0: f64, strength: (f64, f64)) -> (f64, f6
     (th(OuterStress::Effective), th(OuterStress::Total))
 }
 
-/// The Kirsch (elastic) over-stress depth of a block case (spec §7.2–7.3), with Table 1's
+/// The Kirsch (elastic) over-stress depth of a block case (docs/physics.md §7.2–7.3), with Table 1's
 /// strength and with the DEM material's, for the case's σ'H, σ'h of the last load step.
 fn kirsch_line(s: &Scenario) -> String {
     let last = s.schedule.last();
@@ -838,12 +840,12 @@ fn kirsch_line(s: &Scenario) -> String {
     let (d2, t2) = depth((c2, phi2));
     let note = if big > small {
         " The paper's \"7 mm analytical\" for 60/30 MPa cannot be obtained from the data it gives \
-         (spec §7.3); Table 1's α = 61.5° is not used."
+         (docs/physics.md §7.3); Table 1's α = 61.5° is not used."
     } else {
         ""
     };
     format!(
-        "Kirsch over-stress depth (elastic, σ'H {big} / σ'h {small} MPa, dry; spec §7.2–7.3): {d1:.2} mm at \
+        "Kirsch over-stress depth (elastic, σ'H {big} / σ'h {small} MPa, dry; docs/physics.md §7.2–7.3): {d1:.2} mm at \
          θ = {t1:.0}° from σ'H with Table 1's strength, {d2:.2} mm at θ = {t2:.0}° with the DEM material's \
          c = {c2:.2} MPa, φ = {phi2:.1}°.{note}"
     )

@@ -1,4 +1,4 @@
-//! A cache of prepared specimens (issue 10). Generation, seating, compaction, bonding and
+//! A cache of prepared specimens. Generation, seating, compaction, bonding and
 //! drilling depend only on `[run].seed`, `[material]`, `[specimen]` and `[loading]`; every
 //! block case of the paper at one stress state (the outer-pressure series, the three
 //! sensitivity studies and `block-iso`) shares them, and they take ≈ 10 min at paper size.

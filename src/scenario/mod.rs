@@ -1,8 +1,8 @@
-//! Scenario files (issue 8): one readable TOML file describes a whole sanding study —
+//! Scenario files: one readable TOML file describes a whole sanding study —
 //! material, specimen, loading and drilling, flow, the schedule of load steps and outputs —
 //! with units in the key names (`_mm`, `_mpa`, `_gpa`, `_darcy`, `_cp`). Every field has a
-//! default: the paper's value where it gives one, the spec's choice where it does not.
-//! Built-in presets cover every case of the paper (spec §8.1).
+//! default: the paper's value where it gives one, the model's choice (docs/physics.md §9) where it does not.
+//! Built-in presets cover every case of the paper (docs/physics.md §8.1).
 
 pub mod cache;
 pub mod presets;
@@ -59,7 +59,7 @@ impl Default for RunSection {
     }
 }
 
-/// `[material]`: Table 2 micro-properties and damping (spec §0–§2).
+/// `[material]`: Table 2 micro-properties and damping (docs/physics.md §0–§2).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct MaterialSection {
@@ -75,14 +75,14 @@ pub struct MaterialSection {
     pub bond_stiffness_ratio: f64,
     pub bond_tensile_strength_mpa: f64,
     pub bond_shear_strength_mpa: f64,
-    /// Fraction of contacts bonded (Table 2's "degree of bonding", spec §2.5).
+    /// Fraction of contacts bonded (Table 2's "degree of bonding", docs/physics.md §2.5).
     pub bond_fraction: f64,
     /// Bond radius multiplier λ̄ ~ U(min, max) (paper: U(0, 1); spec: min 1e-3).
     pub radius_multiplier_min: f64,
     pub radius_multiplier_max: f64,
-    /// PFC local damping α (spec §1.4).
+    /// PFC local damping α (docs/physics.md §1.4).
     pub local_damping: f64,
-    /// Safety factor on the critical time step (spec §3).
+    /// Safety factor on the critical time step (docs/physics.md §3).
     pub timestep_safety: f64,
 }
 
@@ -114,7 +114,7 @@ pub enum ShapeKind {
     Cylinder,
 }
 
-/// `[specimen]`: geometry, radius distribution, porosity, seating (spec §4.1).
+/// `[specimen]`: geometry, radius distribution, porosity, seating (docs/physics.md §4.1).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SpecimenSection {
@@ -129,7 +129,7 @@ pub struct SpecimenSection {
     /// Ball radii, uniform in [r_min, r_max] (Table 2: 0.4–1.3 mm).
     pub r_min_mm: f64,
     pub r_max_mm: f64,
-    /// Target interior porosity (spec §4.1: 0.36).
+    /// Target interior porosity (docs/physics.md §4.1: 0.36).
     pub porosity: f64,
     pub seat_stress_mpa: f64,
     /// Friction during growth; omit to find it from the target porosity.
@@ -139,7 +139,7 @@ pub struct SpecimenSection {
     pub steps_per_stage: u64,
     /// Load a saved specimen (`.specimen`) instead of generating, bonding, loading, drilling.
     pub load_from: Option<String>,
-    /// Install the bonds after loading to the target stress instead of before (spec §4.1).
+    /// Install the bonds after loading to the target stress instead of before (docs/physics.md §4.1).
     pub bond_at_target_stress: bool,
 }
 
@@ -165,7 +165,7 @@ impl Default for SpecimenSection {
     }
 }
 
-/// `[loading]`: in-situ stresses, drilling and the quasi-static criterion (spec §4.2–§4.4).
+/// `[loading]`: in-situ stresses, drilling and the quasi-static criterion (docs/physics.md §4.2–§4.4).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct LoadingSection {
@@ -221,7 +221,7 @@ impl Default for LoadingSection {
     }
 }
 
-/// `[flow]`: grid, fluid, coupling switches (spec §6).
+/// `[flow]`: grid, fluid, coupling switches (docs/physics.md §6).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct FlowSection {
@@ -231,7 +231,7 @@ pub struct FlowSection {
     pub nr: usize,
     pub ntheta: usize,
     pub nz: usize,
-    /// Outer flow radius (box: 60 mm [spec §8.2]; TWC: 80 mm).
+    /// Outer flow radius (box: 60 mm [docs/physics.md §8.2]; TWC: 80 mm).
     pub outer_radius_mm: f64,
     pub spacing: RadialSpacing,
     pub permeability_darcy: f64,

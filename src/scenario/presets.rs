@@ -1,4 +1,4 @@
-//! Built-in presets, one per case of the paper (spec §8.1), as commented TOML files a user
+//! Built-in presets, one per case of the paper (docs/physics.md §8.1), as commented TOML files a user
 //! can print (`sanding preset show NAME`) and edit.
 
 /// (name, one-line description, TOML text).

@@ -1,4 +1,4 @@
-//! The run driver behind `sanding run` and `sanding resume` (issue 8): prepares the
+//! The run driver behind `sanding run` and `sanding resume`: prepares the
 //! specimen, runs the coupled stage, writes every output atomically after each flow
 //! iteration, checkpoints at an interval and on Ctrl-C, and resumes bit-identically.
 
@@ -21,7 +21,7 @@ use crate::measure::{
 use crate::output::breakout::{
     compute, BreakoutMetrics, BreakoutRow, HoleFrame, MetricsInput, OnsetCriterion,
 };
-use crate::output::plot::{draw_all, AnalyticalCurves, RunFigures};
+use crate::output::plot::{draw_all, AnalyticalCurves, BreakPhases, RunFigures};
 use crate::output::vtk::VtkSeries;
 use crate::output::{BallsFrame, BondsFrame, BreakPoint, GridFrame, RingProfile, SeriesRow};
 use crate::specimen::{self, Specimen};
@@ -148,7 +148,7 @@ pub struct Summary {
     /// Median balls per measurement sphere of the flow grid at the end of the run.
     pub sphere_balls_median: Option<f64>,
     /// Wall-clock seconds per stage of the flow phase since the run started or resumed
-    /// (issue 7's stage timers in every run): the coupling stages (`update_blocks`,
+    ///: the coupling stages (`update_blocks`,
     /// `pressure_solve`, `seepage`, `dem`, `strain`, `production`) and, within `dem`, the
     /// DEM stages of `step()` (`dem_neighbours`, `dem_contacts`, …).
     pub flow_stage_seconds: Option<serde_json::Map<String, serde_json::Value>>,
@@ -666,7 +666,7 @@ fn rings(
         }
     }
     // Spheres of the first rings reach into the empty hole; their porosity (and so the
-    // (1 − n) factor of the stress) is measured on the sphere ∩ rock (spec §5 "near-wall
+    // (1 − n) factor of the stress) is measured on the sphere ∩ rock (docs/physics.md §5 "near-wall
     // bias", option `clip_to_flow_domain`).
     let opts = MeasureOptions {
         clip_to_flow_domain: Some(FlowDomain {
@@ -1011,9 +1011,10 @@ fn file_hole_frame(scn: &Scenario) -> HoleFrame {
     hole_frame(scn, hole_axis(scn), scn.loading.hole_radius_mm * 1e-3)
 }
 
-/// The tension and shear breaks of a run folder's `breaks.csv` since drilling began
-/// (`drill_time_s` of its `summary.json`; those from loading the specimen are left out).
-fn read_breaks(dir: &Path) -> Result<Vec<BreakPoint>, RunError> {
+/// Every tension and shear break of a run folder's `breaks.csv`, from preparation on
+/// (removal events are not breaks of the rock). A mode other than `tension`, `shear` or
+/// `removal` is refused, naming the file and the row.
+fn read_all_breaks(dir: &Path) -> Result<Vec<BreakPoint>, RunError> {
     use crate::output::table::read_csv;
     #[derive(Deserialize)]
     struct Br {
@@ -1023,21 +1024,38 @@ fn read_breaks(dir: &Path) -> Result<Vec<BreakPoint>, RunError> {
         z_mm: f64,
         mode: String,
     }
-    let br: Vec<Br> = read_csv(&dir.join("breaks.csv"))?;
-    let t_drill = summary_number(dir, "drill_time_s").unwrap_or(0.0);
-    Ok(br
-        .iter()
-        .filter(|b| b.mode != "removal" && b.time_s >= t_drill)
-        .map(|b| BreakPoint {
+    let path = dir.join("breaks.csv");
+    let br: Vec<Br> = read_csv(&path)?;
+    let mut out = Vec::with_capacity(br.len());
+    for (i, b) in br.iter().enumerate() {
+        let mode = match b.mode.as_str() {
+            "tension" => BreakMode::Tension,
+            "shear" => BreakMode::Shear,
+            "removal" => continue,
+            m => {
+                return Err(RunError::Refused(format!(
+                    "{}: row {}: mode \"{m}\" is not tension, shear or removal",
+                    path.display(),
+                    i + 2
+                )))
+            }
+        };
+        out.push(BreakPoint {
             time: b.time_s,
             pos: DVec3::new(b.x_mm, b.y_mm, b.z_mm) * 1e-3,
-            mode: if b.mode == "tension" {
-                BreakMode::Tension
-            } else {
-                BreakMode::Shear
-            },
-        })
-        .collect())
+            mode,
+        });
+    }
+    Ok(out)
+}
+
+/// The tension and shear breaks of a run folder's `breaks.csv` since drilling began
+/// (`drill_time_s` of its `summary.json`; those from loading the specimen are left out).
+fn read_breaks(dir: &Path) -> Result<Vec<BreakPoint>, RunError> {
+    let t_drill = summary_number(dir, "drill_time_s").unwrap_or(0.0);
+    let mut breaks = read_all_breaks(dir)?;
+    breaks.retain(|b| b.time >= t_drill);
+    Ok(breaks)
 }
 
 /// Metrics of `summary.json` that [`reanalyse`] keeps: they need the balls, the rings or the
@@ -1080,7 +1098,7 @@ fn same_figure(a: &serde_json::Value, b: &serde_json::Value) -> bool {
 /// folder, from its `breaks.csv`, with the definitions of this build, and re-writes them in
 /// `summary.json` and in every row of `breakout.csv` (each row from the breaks up to its
 /// time). The other figures are kept, and so is every value that equals the re-made one to
-/// [`close`]: for a folder written by this build nothing changes, while the runs of older
+/// `close`: for a folder written by this build nothing changes, while the runs of older
 /// builds are brought up to date when a definition changes (`sanding reproduce`, which
 /// calls this before it writes its report). Returns whether a file changed.
 pub fn reanalyse(scn: &Scenario, dir: &Path) -> Result<bool, RunError> {
@@ -1188,7 +1206,7 @@ fn summary_number(dir: &Path, key: &str) -> Option<f64> {
 
 /// The break-derived metrics of a finished run folder before its flow began: the cracks of
 /// drilling and of the equilibrium cycles after it, which is what the paper's "dry" plastic
-/// thickness measures (§4.3: 3 mm isotropic, 8 mm anisotropic; spec §8.1 S4). The paper
+/// thickness measures (§4.3: 3 mm isotropic, 8 mm anisotropic; docs/physics.md §8.1 S4). The paper
 /// gives these dry figures and says the zone grows once flow starts; the end-of-run metrics of
 /// `summary.json` include that growth. A dry run counts every break since drilling; a run
 /// with flow but no flow record is refused. Ellipse, plastic width and onset are not made
@@ -1223,7 +1241,12 @@ pub fn metrics_upto(scn: &Scenario, dir: &Path, upto: f64) -> Result<BreakoutMet
 pub fn figures(scn: &Scenario, dir: &Path) -> Result<Vec<PathBuf>, RunError> {
     use crate::output::table::{read_csv, ring_profiles};
     let series: Vec<SeriesRow> = read_csv(&dir.join("series.csv"))?;
-    let breaks = read_breaks(dir)?;
+    let breaks = read_all_breaks(dir)?;
+    // Without a drilling time (older folders) nothing is called preparation.
+    let phases = summary_number(dir, "drill_time_s").map(|drill_start_s| BreakPhases {
+        drill_start_s,
+        flow_start_s: flow_start_time_s(scn, dir).unwrap_or(f64::INFINITY),
+    });
     let hole = scn.loading.hole_radius_mm * 1e-3;
     let axis = hole_axis(scn);
     let ring_rows: Vec<crate::output::table::RingRow> =
@@ -1257,7 +1280,7 @@ pub fn figures(scn: &Scenario, dir: &Path) -> Result<Vec<PathBuf>, RunError> {
     let figs = dir.join("figures");
     std::fs::create_dir_all(&figs).map_err(io(&figs))?;
     let ring = rings.last();
-    // With flow, the TWC figure compares total stresses (issue 10): the rings' effective
+    // With flow, the TWC figure compares total stresses: the rings' effective
     // stress plus the pore pressure at each ring (β = 1), against Risnes with P0 and both
     // readings of the outer stress (the servo wall applies σ', so "effective" is ours).
     let twc = scn.specimen.shape == ShapeKind::Cylinder;
@@ -1278,7 +1301,7 @@ pub fn figures(scn: &Scenario, dir: &Path) -> Result<Vec<PathBuf>, RunError> {
     });
     let ring = ring_total.as_ref().or(ring);
     // Risnes with Table 1's strength (the paper's comparison), the outer stress read as
-    // effective (what the servo wall applies) and, with flow, also as total (spec §7.1).
+    // effective (what the servo wall applies) and, with flow, also as total (docs/physics.md §7.1).
     let readings: &[(crate::analytical::OuterStress, &str)] = if p0_mpa > 0.0 {
         &[
             (
@@ -1319,6 +1342,7 @@ pub fn figures(scn: &Scenario, dir: &Path) -> Result<Vec<PathBuf>, RunError> {
     let f = RunFigures {
         series: &series,
         breaks: &breaks,
+        phases,
         hole: file_hole_frame(scn),
         z_range: (0.0, height),
         crack_half_extent_mm: half,

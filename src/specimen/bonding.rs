@@ -1,4 +1,4 @@
-//! Partial bonding (paper §4.1; spec §2.4–§2.5).
+//! Partial bonding (paper §4.1; docs/physics.md §2.4–§2.5).
 
 use std::time::Instant;
 
@@ -10,13 +10,13 @@ use crate::dem::{BondMaterial, DemError};
 /// Which contacts get a parallel bond and how big it is.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct BondingParams {
-    /// Fraction of ball–ball contacts bonded (Table 2's "degree of bonding" 0.3; spec §2.5).
+    /// Fraction of ball–ball contacts bonded (Table 2's "degree of bonding" 0.3; docs/physics.md §2.5).
     pub fraction: f64,
     /// Range of the bond radius multiplier λ̄, drawn uniformly per bond (paper §4.1:
-    /// U(0, 1); spec §2.1: the lower end is 1e-3 to avoid zero-area bonds).
+    /// U(0, 1); docs/physics.md §2.1: the lower end is 1e-3 to avoid zero-area bonds).
     pub multiplier_min: f64,
     pub multiplier_max: f64,
-    /// Contacts with a gap up to this fraction of the smallest radius count (spec §2.4).
+    /// Contacts with a gap up to this fraction of the smallest radius count (docs/physics.md §2.4).
     pub gap_tolerance: f64,
     pub material: BondMaterial,
 }

@@ -1,4 +1,4 @@
-//! Compaction by servo walls and the equilibrium criterion (spec §4.2–§4.3).
+//! Compaction by servo walls and the equilibrium criterion (docs/physics.md §4.2–§4.3).
 
 use std::time::Instant;
 
@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 use super::{Shape, Specimen};
 use crate::dem::{DemError, Servo, Simulation};
 
-/// When a quasi-static stage is done (paper §3.2, §4.1; spec §4.3).
+/// When a quasi-static stage is done (paper §3.2, §4.1; docs/physics.md §4.3).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct EquilibriumCriterion {
     /// Mean unbalanced force / mean contact force must fall below this (paper: 1 %).
@@ -95,7 +95,7 @@ pub fn cycle_to_equilibrium(
 pub enum Loading {
     /// Box: σx on the x walls, σy on the y walls, σz on the z walls. With `vertical_fixed`
     /// the z walls are servoed to σz during compaction and then held fixed (plane strain,
-    /// spec §4.1 step 7).
+    /// docs/physics.md §4.1 step 7).
     Box {
         sigma: [f64; 3],
         vertical_fixed: bool,
@@ -105,7 +105,7 @@ pub enum Loading {
     Cylinder { radial: f64, axial: Option<f64> },
 }
 
-/// Drives the walls to the `loading` stresses and cycles until equilibrium (spec §4.1 step 7).
+/// Drives the walls to the `loading` stresses and cycles until equilibrium (docs/physics.md §4.1 step 7).
 pub fn load(
     spec: &mut Specimen,
     loading: &Loading,

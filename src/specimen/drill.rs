@@ -1,4 +1,4 @@
-//! Borehole drilling (paper §4.1; spec §4.4): the balls inside the hole are softened in
+//! Borehole drilling (paper §4.1; docs/physics.md §4.4): the balls inside the hole are softened in
 //! stages to zero stiffness, then removed, and the specimen is brought back to equilibrium.
 
 use std::time::Instant;
@@ -16,7 +16,7 @@ pub struct DrillParams {
     /// Hole radius (m); the paper's is 8 mm.
     pub radius: f64,
     /// Softening stages: stiffness factor `1 − s/stages` for s = 1 .. stages−1, then removal
-    /// (spec §4.4: 10 stages × 2000 steps). The last factor would be zero; removal takes its
+    /// (docs/physics.md §4.4: 10 stages × 2000 steps). The last factor would be zero; removal takes its
     /// place, so the bonds of the hole never break spuriously on a zero strength.
     pub stages: usize,
     pub steps_per_stage: u64,
@@ -47,7 +47,7 @@ pub struct DrillReport {
 }
 
 /// Drills a vertical hole of `p.radius` on the specimen's axis. Balls whose centre lies
-/// inside are removed; balls straddling the wall stay, so the wall is rough (spec §4.4).
+/// inside are removed; balls straddling the wall stay, so the wall is rough (docs/physics.md §4.4).
 pub fn drill(spec: &mut Specimen, p: &DrillParams) -> Result<DrillReport, DemError> {
     let rmax = spec.shape.max_hole_radius();
     if !(p.radius > 0.0 && p.radius < rmax) {

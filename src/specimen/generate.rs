@@ -1,4 +1,4 @@
-//! Specimen generation by radius expansion (spec §4.1), in a box or a thick-walled cylinder.
+//! Specimen generation by radius expansion (docs/physics.md §4.1), in a box or a thick-walled cylinder.
 
 use std::time::Instant;
 
@@ -23,20 +23,20 @@ pub enum ShapeParams {
     Cylinder { radius: f64, height: f64 },
 }
 
-/// Inputs of [`generate`] with the paper's values (or the spec's choices) as defaults.
+/// Inputs of [`generate`] with the paper's values (or the model's choices, docs/physics.md §9) as defaults.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct GenerationParams {
     pub shape: ShapeParams,
     /// Radius range (m); radii are uniform in [r_min, r_max] (Table 2: 0.4–1.3 mm).
     pub r_min: f64,
     pub r_max: f64,
-    /// Target porosity; sets the ball count `N = (1 − n) V / E[V_ball]` (spec §4.1 step 2).
+    /// Target porosity; sets the ball count `N = (1 − n) V / E[V_ball]` (docs/physics.md §4.1 step 2).
     pub porosity: f64,
     /// Seed of positions, radii and (later) bonding.
     pub seed: u64,
-    /// Isotropic seating stress (Pa) reached by servo walls after growth (spec §4.1 step 5).
+    /// Isotropic seating stress (Pa) reached by servo walls after growth (docs/physics.md §4.1 step 5).
     pub seat_stress: f64,
-    /// Friction while the balls grow and seat: 0 gives the densest packing (spec §4.1 step
+    /// Friction while the balls grow and seat: 0 gives the densest packing (docs/physics.md §4.1 step
     /// 4); larger values lock looser packings. The material's friction is set afterwards.
     /// `None` (default) finds the friction that gives the target porosity by bisection on
     /// small pilot specimens of the same thickness.
@@ -52,7 +52,7 @@ pub struct GenerationParams {
     pub criterion: EquilibriumCriterion,
     pub material: BallMaterial,
     pub params: DemParams,
-    /// Wall normal stiffness (N/m); default `kn_ball(R_mean) = 4 R_mean E_c` (spec §1.3).
+    /// Wall normal stiffness (N/m); default `kn_ball(R_mean) = 4 R_mean E_c` (docs/physics.md §1.3).
     pub wall_stiffness: Option<f64>,
 }
 
@@ -325,7 +325,7 @@ fn find_friction(p: &GenerationParams) -> Result<(f64, f64, usize), DemError> {
 
 /// Generates a specimen: `N` balls at half size on a jittered lattice, grown in stages to
 /// full size inside fixed walls, then seated by servo walls at `seat_stress` until the
-/// equilibrium criterion holds (spec §4.1 steps 1–5). Bonds are not installed here.
+/// equilibrium criterion holds (docs/physics.md §4.1 steps 1–5). Bonds are not installed here.
 ///
 /// The porosity of a seated packing is set by its structure, not by the ball count (the
 /// servo walls move until the seating stress holds), so the count comes from the target

@@ -1,8 +1,8 @@
-//! Synthetic sandstone specimens (paper §3.2, §4.1; spec §2.4–§2.5, §4): generation by
+//! Synthetic sandstone specimens (paper §3.2, §4.1; docs/physics.md §2.4–§2.5, §4): generation by
 //! radius expansion, compaction by servo walls to the in-situ stresses, partial bonding,
 //! borehole drilling, and saving a prepared specimen so that one specimen serves many runs.
 //!
-//! A [`Specimen`] is a DEM [`Simulation`](crate::dem::Simulation) plus what the workflow knows
+//! A [`Specimen`] is a DEM [`Simulation`] plus what the workflow knows
 //! about it: its shape, which walls bound it, the borehole axis, the masses for accounting and
 //! a log of the stages that made it.
 
@@ -183,7 +183,7 @@ impl Specimen {
         spheres
     }
 
-    /// Evaluates measurement spheres on the current state (spec §5).
+    /// Evaluates measurement spheres on the current state (docs/physics.md §5).
     pub fn measure(
         &self,
         spheres: Vec<crate::measure::MeasureSphere>,

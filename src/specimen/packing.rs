@@ -1,7 +1,7 @@
 //! Dense packings of balls with uniformly distributed radii.
 //!
 //! [`grow_in_box`] is radius growth from a jittered lattice, after P&C 2004's radius
-//! expansion (spec §4.1): balls start at a fraction of their final radii on lattice sites
+//! expansion (docs/physics.md §4.1): balls start at a fraction of their final radii on lattice sites
 //! (so none overlap), are grown in stages inside six fixed frictionless walls, and cycled
 //! with local damping until they settle. The final radii follow the requested distribution.
 
@@ -31,7 +31,7 @@ pub struct GrowParams {
 }
 
 impl GrowParams {
-    /// The benchmark's packing: `count` balls, radii U(0.4, 1.3) mm, in the shared bench box
+    /// The benchmark's packing: `count` balls, radii U(0.4, 1.3) mm, in the benchmark box
     /// 120 × 120 × 18.5 mm scaled in plan so the porosity stays that of 50,000 balls.
     pub fn bench(count: usize, seed: u64) -> Self {
         let scale = (count as f64 / 50_000.0).sqrt();
@@ -44,7 +44,7 @@ impl GrowParams {
             seed,
             // 1,500 steps in all (it was 4,500), in small growth increments (2.5 %) so that
             // the new overlaps stay gentle: a dense, settled benchmark packing, three times
-            // cheaper, so that a million balls take minutes (issue 7's scaling curve).
+            // cheaper, so that a million balls take minutes.
             stages: 20,
             steps_per_stage: 45,
             settle_steps: 600,
@@ -52,7 +52,7 @@ impl GrowParams {
     }
 
     /// A cube holding `count` balls with radii U(0.4, 1.3) mm at porosity `porosity`
-    /// (spec §4.1 step 2 solved for the volume).
+    /// (docs/physics.md §4.1 step 2 solved for the volume).
     pub fn cube(count: usize, porosity: f64, seed: u64) -> Self {
         let (a, b) = (0.4e-3f64, 1.3e-3f64);
         let mean_r3 = (b.powi(4) - a.powi(4)) / (4.0 * (b - a));
@@ -143,7 +143,7 @@ pub fn lattice_seed(p: &GrowParams, start_scale: f64) -> Result<Vec<(DVec3, f64)
 }
 
 /// Builds a settled, dense packing in a box by staged radius growth. Friction is zero while
-/// growing (dense, isotropic packing, spec §4.1 step 4) and set to `mat.friction` at the end.
+/// growing (dense, isotropic packing, docs/physics.md §4.1 step 4) and set to `mat.friction` at the end.
 pub fn grow_in_box(
     p: &GrowParams,
     mat: &BallMaterial,

@@ -105,6 +105,60 @@ pub(crate) fn synthetic_grid() -> GridFrame {
     g
 }
 
+/// With phases, each break is drawn in exactly one class: breaks at three times, one per
+/// phase, are counted in the legend by phase, and by mode only in the flow.
+#[test]
+fn crack_map_tells_the_phases_apart() {
+    let (dir, cleanup) = out_dir("phases");
+    let hole = HoleFrame::new([0.0, 0.0], 8.0 * MM, 0.0);
+    let mut breaks = synthetic_breaks(&hole);
+    let n = breaks.len();
+    for (i, b) in breaks.iter_mut().enumerate() {
+        b.time = [0.5, 1.5, 2.5][i % 3];
+    }
+    let in_view = |t: f64, mode: Option<BreakMode>| {
+        breaks
+            .iter()
+            .filter(|b| b.time == t && mode.is_none_or(|m| b.mode == m))
+            .filter(|b| b.pos.z >= 0.0 && b.pos.z <= 1.0)
+            .filter(|b| (b.pos.x / MM).abs() <= 20.0 && (b.pos.y / MM).abs() <= 20.0)
+            .count()
+    };
+    let f = BreakSectionFigure {
+        breaks: &breaks,
+        hole,
+        z_range: (0.0, 1.0),
+        half_extent_mm: 20.0,
+        phases: Some(BreakPhases {
+            drill_start_s: 1.0,
+            flow_start_s: 2.0,
+        }),
+        title: "phases".into(),
+    };
+    let paths = f.save(&dir.join("cracks_phases")).unwrap();
+    check_files(&paths);
+    let svg = std::fs::read_to_string(&paths[1]).unwrap();
+    let want = [
+        ("preparation", in_view(0.5, None)),
+        ("drilling", in_view(1.5, None)),
+        ("flow, shear", in_view(2.5, Some(BreakMode::Shear))),
+        ("flow, tension", in_view(2.5, Some(BreakMode::Tension))),
+    ];
+    assert!(
+        want.iter().map(|w| w.1).sum::<usize>() > n / 2,
+        "too few breaks in view"
+    );
+    for (name, count) in want {
+        assert!(
+            svg.contains(&format!("{name} ({count})")),
+            "legend lacks \"{name} ({count})\""
+        );
+    }
+    if cleanup {
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
+
 #[test]
 fn every_figure_draws() {
     let (dir, cleanup) = out_dir("all");
@@ -123,6 +177,7 @@ fn every_figure_draws() {
         hole,
         z_range: (0.005, 0.010),
         half_extent_mm: 20.0,
+        phases: None,
         title: "Broken bonds, z = 5–10 mm (synthetic)".into(),
     };
     check_files(&f.save(&dir.join("cracks")).unwrap());
@@ -205,6 +260,7 @@ fn empty_data_still_draws() {
         hole: HoleFrame::new([0.0, 0.0], 8.0 * MM, 0.0),
         z_range: (0.0, 1.0),
         half_extent_mm: 20.0,
+        phases: None,
         title: "empty".into(),
     };
     f.save(&dir.join("empty_cracks")).unwrap();
@@ -256,6 +312,7 @@ fn draw_all_writes_every_figure() {
         &RunFigures {
             series: &series,
             breaks: &breaks,
+            phases: None,
             hole,
             z_range: (0.0, 0.015),
             crack_half_extent_mm: 20.0,

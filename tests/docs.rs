@@ -1,0 +1,233 @@
+//! The repository's text stands alone: it cites only what the repository holds, its links
+//! resolve, the README stays short, and its results table is the generator's output.
+
+use std::path::{Path, PathBuf};
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// Every file under `dir` (recursively) whose name ends with one of `exts`.
+fn files(dir: &Path, exts: &[&str], out: &mut Vec<PathBuf>) {
+    let Ok(rd) = std::fs::read_dir(dir) else {
+        return;
+    };
+    let mut entries: Vec<PathBuf> = rd.filter_map(|e| e.ok().map(|e| e.path())).collect();
+    entries.sort();
+    for p in entries {
+        if p.is_dir() {
+            files(&p, exts, out);
+        } else if exts
+            .iter()
+            .any(|e| p.to_string_lossy().ends_with(&format!(".{e}")))
+        {
+            out.push(p);
+        }
+    }
+}
+
+/// The project's own text: sources, tests, presets, the README and the docs.
+fn texts() -> Vec<(PathBuf, String)> {
+    let mut ps = vec![root().join("README.md")];
+    for d in ["src", "tests", "docs"] {
+        files(&root().join(d), &["rs", "md", "toml", "py"], &mut ps);
+    }
+    ps.into_iter()
+        .map(|p| {
+            let t = std::fs::read_to_string(&p).unwrap();
+            (p, t)
+        })
+        .collect()
+}
+
+/// Nothing cites files outside the repository or speaks of the work's history. The
+/// patterns are built from pieces so that this file does not match itself.
+#[test]
+fn no_citations_outside_the_repository() {
+    let s = "\u{a7}";
+    let fixed = [
+        format!("spec {s}"),
+        format!("DES{}", "IGN"),
+        format!("../{}", "shared"),
+        format!("{}/spec", "shared"),
+        format!("{}/paper", "shared"),
+        format!("{}/bench", "shared"),
+        format!("the {}", "issue"),
+    ];
+    let mut bad = Vec::new();
+    for (p, text) in texts() {
+        for (n, line) in text.lines().enumerate() {
+            let hit = fixed.iter().any(|f| line.contains(f.as_str()))
+                || ["Issue ", "issue ", "Session ", "session "]
+                    .iter()
+                    .any(|w| {
+                        line.match_indices(w).any(|(i, _)| {
+                            line[i + w.len()..]
+                                .chars()
+                                .next()
+                                .is_some_and(|c| c.is_ascii_digit())
+                        })
+                    });
+            if hit {
+                bad.push(format!("{}:{}: {line}", p.display(), n + 1));
+            }
+        }
+    }
+    assert!(
+        bad.is_empty(),
+        "citations outside the repository:\n{}",
+        bad.join("\n")
+    );
+}
+
+/// The section numbers of `docs/physics.md`'s headings ("## 6. Flow" gives "6",
+/// "### 6.4 Pressure" gives "6.4").
+fn physics_sections() -> Vec<String> {
+    let text = std::fs::read_to_string(root().join("docs/physics.md")).unwrap();
+    text.lines()
+        .filter(|l| l.starts_with('#'))
+        .filter_map(|l| {
+            let num = l.trim_start_matches('#').split_whitespace().next()?;
+            let num = num.trim_end_matches('.');
+            (!num.is_empty() && num.chars().all(|c| c.is_ascii_digit() || c == '.'))
+                .then(|| num.to_string())
+        })
+        .collect()
+}
+
+/// The section numbers a citation of `docs/physics.md` names: every `§N`, and the end of
+/// a range `§N–M`, up to the end of the clause.
+fn cited_sections(text: &str) -> Vec<String> {
+    let number = |s: &str| -> String {
+        let n: String = s
+            .chars()
+            .take_while(|c| c.is_ascii_digit() || *c == '.')
+            .collect();
+        n.trim_end_matches('.').to_string()
+    };
+    let mut out = Vec::new();
+    for (i, _) in text.match_indices("docs/physics.md") {
+        let rest = &text[i + "docs/physics.md".len()..];
+        let clause = rest.split([')', ';', '\n', ':']).next().unwrap_or_default();
+        for (j, c) in clause.char_indices() {
+            let after = &clause[j + c.len_utf8()..];
+            let range_end = c == '\u{2013}' && clause[..j].ends_with(|p: char| p.is_ascii_digit());
+            if c == '\u{a7}' || range_end {
+                let n = number(after);
+                if !n.is_empty() {
+                    out.push(n);
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Every `docs/physics.md §N` cited anywhere in the project's text is a section there.
+#[test]
+fn cited_physics_sections_exist() {
+    let sections = physics_sections();
+    assert!(
+        sections.len() > 30,
+        "docs/physics.md has too few numbered sections"
+    );
+    let mut missing = Vec::new();
+    let mut cited = 0;
+    for (p, text) in texts() {
+        for n in cited_sections(&text) {
+            cited += 1;
+            if !sections.contains(&n) {
+                missing.push(format!("{}: \u{a7}{n}", p.display()));
+            }
+        }
+    }
+    assert!(
+        cited > 100,
+        "only {cited} citations found: the parser is broken"
+    );
+    assert!(
+        missing.is_empty(),
+        "cited sections missing from docs/physics.md:\n{}",
+        missing.join("\n")
+    );
+}
+
+#[test]
+fn citation_parser_reads_lists_and_ranges() {
+    let t = "(docs/physics.md §6, §8.2, §10.4–10.5; not §9) and docs/physics.md §7.1's f";
+    assert_eq!(cited_sections(t), ["6", "8.2", "10.4", "10.5", "7.1"]);
+}
+
+#[test]
+fn readme_is_short() {
+    let n = std::fs::read_to_string(root().join("README.md"))
+        .unwrap()
+        .lines()
+        .count();
+    assert!(n <= 220, "README.md has {n} lines (at most 220)");
+}
+
+/// The relative link targets of a Markdown text: `](target)` without the fragment.
+fn links(text: &str) -> Vec<String> {
+    text.match_indices("](")
+        .filter_map(|(i, _)| {
+            let rest = &text[i + 2..];
+            let end = rest.find(')')?;
+            let target = rest[..end].split_whitespace().next().unwrap_or_default();
+            let target = target.split('#').next().unwrap_or_default();
+            (!target.is_empty() && !target.contains("://") && !target.starts_with("mailto:"))
+                .then(|| target.to_string())
+        })
+        .collect()
+}
+
+/// Every relative link in the README and in `docs/` (reports included) resolves.
+#[test]
+fn relative_links_resolve() {
+    let mut mds = vec![root().join("README.md")];
+    files(&root().join("docs"), &["md"], &mut mds);
+    let mut broken = Vec::new();
+    let mut n = 0;
+    for md in &mds {
+        let text = std::fs::read_to_string(md).unwrap();
+        for l in links(&text) {
+            n += 1;
+            if !md.parent().unwrap().join(&l).exists() {
+                broken.push(format!("{}: {l}", md.display()));
+            }
+        }
+    }
+    assert!(n > 50, "only {n} links found: the parser is broken");
+    assert!(broken.is_empty(), "broken links:\n{}", broken.join("\n"));
+}
+
+/// The README's results table is what `sanding reproduce --results-table --out
+/// docs/reproduction` prints from the committed reproduction.
+#[test]
+fn readme_results_table_is_generated() {
+    let readme = std::fs::read_to_string(root().join("README.md")).unwrap();
+    let (begin, end) = (
+        "<!-- results-table:begin -->\n",
+        "<!-- results-table:end -->",
+    );
+    let a = readme
+        .find(begin)
+        .expect("README has no results-table:begin marker")
+        + begin.len();
+    let b = readme
+        .find(end)
+        .expect("README has no results-table:end marker");
+    let want = sanding::reproduce::agreement::results_table(
+        &root().join("docs/reproduction"),
+        "docs/reproduction/report.md",
+    );
+    assert!(
+        want.contains("| agrees |"),
+        "the generator found no finished case"
+    );
+    assert_eq!(
+        &readme[a..b],
+        want,
+        "regenerate it: sanding reproduce --results-table --out docs/reproduction"
+    );
+}
