@@ -568,6 +568,22 @@ fn cli_bad_input_names_the_option() {
         (&["risnes", "--points", "1"], "--points"),
         (&["risnes", "--outer-stress", "both"], "--outer-stress"),
         (&["risnes", "--p0", "55"], "tension failure"),
+        // A tensile far field or a negative pressure is outside the solution's premises.
+        (
+            &["risnes", "--sigma", "-60"],
+            "--sigma must be zero or positive",
+        ),
+        (&["risnes", "--p0", "-1"], "--p0 must be zero or positive"),
+        (&["risnes", "--pi", "-1"], "--pi must be zero or positive"),
+        (
+            &["kirsch", "--sigma-H", "-60"],
+            "--sigma-H must be zero or positive",
+        ),
+        (
+            &["kirsch", "--sigma-h", "-30"],
+            "--sigma-h must be zero or positive",
+        ),
+        (&["kirsch", "--pw", "-1"], "--pw must be zero or positive"),
         (&["kirsch", "--ri", "-8"], "--ri"),
         (&["kirsch", "--friction-angle", "95"], "--friction-angle"),
         (&["kirsch", "--cohesion", "-2"], "--cohesion"),

@@ -93,6 +93,32 @@ fn every_bad_file_fails_with_its_message_and_clobbers_nothing() {
     }
 }
 
+/// A 10 MB one-line file with an unterminated string: the refusal quotes a bounded part
+/// of it, not the whole line.
+#[test]
+fn a_huge_one_line_file_gives_a_short_error() {
+    let dir = tmp("huge");
+    std::fs::create_dir_all(&dir).unwrap();
+    let p = dir.join("huge.toml");
+    let mut text = String::from("[run]\nname = \"");
+    text.push_str(&"x".repeat(10 << 20));
+    std::fs::write(&p, text).unwrap();
+    for cmd in ["check", "run"] {
+        let mut c = bin();
+        c.arg(cmd).arg(&p);
+        if cmd == "run" {
+            c.arg("--out").arg(dir.join("out"));
+        }
+        let out = c.output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success());
+        assert!(err.len() < 1024, "{cmd}: {} bytes of error", err.len());
+        assert!(err.contains("more characters"), "{cmd}: {err}");
+        assert!(!dir.join("out").exists(), "{cmd} wrote into --out");
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
 fn tiny() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/scenarios/tiny.toml")
 }

@@ -11,7 +11,7 @@
 //! out-of-plane σ_z is assumed intermediate (the paper gives no σ_v).
 
 use super::root::brent;
-use super::{check_finite, check_friction_angle, check_non_negative, check_positive};
+use super::{check_friction_angle, check_non_negative, check_positive};
 use super::{InputError, MohrCoulomb};
 use crate::units::{MM, MPA};
 
@@ -69,9 +69,10 @@ impl Default for KirschInput {
 impl KirschInput {
     /// Checks every field; the error names the field and its allowed range.
     pub fn validate(&self) -> Result<(), InputError> {
-        check_finite("sigma_h_max", self.sigma_h_max)?;
-        check_finite("sigma_h_min", self.sigma_h_min)?;
-        check_finite("pw", self.pw)?;
+        // Compression-positive far field and wall pressure (docs/physics.md §7.2).
+        check_non_negative("sigma_h_max", self.sigma_h_max)?;
+        check_non_negative("sigma_h_min", self.sigma_h_min)?;
+        check_non_negative("pw", self.pw)?;
         check_positive("a", self.a)?;
         check_non_negative("cohesion", self.cohesion)?;
         check_friction_angle("friction_angle", self.friction_angle)?;

@@ -165,18 +165,6 @@ pub(crate) fn check_non_negative(field: &'static str, value: f64) -> Result<(), 
     }
 }
 
-pub(crate) fn check_finite(field: &'static str, value: f64) -> Result<(), InputError> {
-    if value.is_finite() {
-        Ok(())
-    } else {
-        Err(InputError {
-            field,
-            value,
-            constraint: Constraint::Finite,
-        })
-    }
-}
-
 pub(crate) fn check_open(
     field: &'static str,
     value: f64,

@@ -15,8 +15,8 @@
 
 use super::root::brent;
 use super::{
-    check_closed, check_finite, check_friction_angle, check_non_negative, check_open,
-    check_positive, AnalyticalError, Constraint, InputError, MohrCoulomb,
+    check_closed, check_friction_angle, check_non_negative, check_open, check_positive,
+    AnalyticalError, Constraint, InputError, MohrCoulomb,
 };
 use crate::units::{CENTIPOISE, DARCY, MM, MPA};
 use std::f64::consts::PI;
@@ -99,11 +99,13 @@ struct Trial {
 }
 
 impl RisnesInput {
-    /// Checks every field; the error names the field and its allowed range.
+    /// Checks every field; the error names the field and its allowed range. Stresses are
+    /// compression-positive and pressures absolute, so a negative one (a tensile far field,
+    /// a suction) lies outside the solution's premises and is refused.
     pub fn validate(&self) -> Result<(), InputError> {
-        check_finite("sigma", self.sigma)?;
-        check_finite("p0", self.p0)?;
-        check_finite("pi", self.pi)?;
+        check_non_negative("sigma", self.sigma)?;
+        check_non_negative("p0", self.p0)?;
+        check_non_negative("pi", self.pi)?;
         check_non_negative("cohesion", self.cohesion)?;
         check_friction_angle("friction_angle", self.friction_angle)?;
         check_open("nu", self.nu, -1.0, 0.5)?;

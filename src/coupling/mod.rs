@@ -272,11 +272,8 @@ impl Coupled {
         let (z0, z1) = platen_heights(&spec);
         params.flow.z0 = z0;
         params.flow.height = z1 - z0;
-        let reach = match spec.shape {
-            Shape::Box { size } => 0.5 * size[0].min(size[1]) * 1.5,
-            Shape::Cylinder { radius, .. } => radius * 1.05,
-        };
-        if params.flow.r_outer > reach {
+        let reach = spec.shape.max_flow_radius();
+        if params.flow.r_outer > reach * (1.0 + 1e-12) {
             return Err(invalid(
                 "flow.outer_radius",
                 format!(

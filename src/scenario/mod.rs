@@ -17,7 +17,7 @@ use crate::flow::{
 };
 use crate::measure::SphereSizing;
 use crate::specimen::{
-    BondingParams, DrillParams, EquilibriumCriterion, GenerationParams, Loading, ShapeParams,
+    BondingParams, DrillParams, EquilibriumCriterion, GenerationParams, Loading, Shape, ShapeParams,
 };
 use crate::units::{CENTIPOISE, DARCY, GPA, MM, MPA};
 
@@ -34,6 +34,48 @@ fn bad(key: &str, message: impl Into<String>) -> ScenarioError {
     ScenarioError::Invalid {
         key: key.into(),
         message: message.into(),
+    }
+}
+
+/// What a numeric scenario key must satisfy ([`Scenario::rules`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Rule {
+    /// Finite and > 0.
+    Positive,
+    /// Finite and >= 0.
+    NonNegative,
+    /// In the closed interval [lo, hi].
+    In(f64, f64),
+    /// In the open interval (lo, hi).
+    Open(f64, f64),
+    /// A count of at least this much.
+    AtLeast(f64),
+}
+
+impl Rule {
+    /// The refusal of `value` for `key`, naming the allowed range; NaN fails every rule.
+    pub fn check(self, key: &str, value: f64) -> Result<(), ScenarioError> {
+        let v = value;
+        let ok = match self {
+            Rule::Positive => v > 0.0 && v.is_finite(),
+            Rule::NonNegative => v >= 0.0 && v.is_finite(),
+            Rule::In(lo, hi) => (lo..=hi).contains(&v),
+            Rule::Open(lo, hi) => v > lo && v < hi,
+            Rule::AtLeast(n) => v >= n,
+        };
+        if ok {
+            return Ok(());
+        }
+        Err(bad(
+            key,
+            match self {
+                Rule::Positive => format!("must be > 0, got {v}"),
+                Rule::NonNegative => format!("must be >= 0, got {v}"),
+                Rule::In(lo, hi) => format!("must be in [{lo}, {hi}], got {v}"),
+                Rule::Open(lo, hi) => format!("must be in ({lo}, {hi}), got {v}"),
+                Rule::AtLeast(n) => format!("must be >= {n}, got {v}"),
+            },
+        ))
     }
 }
 
@@ -424,7 +466,14 @@ impl Scenario {
 
     /// Parses and validates a scenario; errors name the key.
     pub fn from_toml(text: &str) -> Result<Self, ScenarioError> {
-        let s: Scenario = toml::from_str(text).map_err(|e| ScenarioError::Parse(e.to_string()))?;
+        let blank = |l: &str| l.trim().is_empty() || l.trim_start().starts_with('#');
+        if text.lines().all(blank) {
+            return Err(ScenarioError::Parse(
+                "the scenario is empty (see `sanding preset show demo` for a complete one)".into(),
+            ));
+        }
+        let s: Scenario =
+            toml::from_str(text).map_err(|e| ScenarioError::Parse(bounded(&e.to_string())))?;
         s.validate()?;
         Ok(s)
     }
@@ -434,74 +483,172 @@ impl Scenario {
         toml::to_string_pretty(self).expect("a scenario always serialises")
     }
 
-    /// Checks every value's range and the consistency of the geometry.
+    /// Checks every value before any work or any file: each key against its rule
+    /// ([`Scenario::rules`]), then the geometry across keys, then the parameter structs the
+    /// engine, specimen and flow are built from through their own validators, so that
+    /// `sanding check` refuses whatever `sanding run` would.
     pub fn validate(&self) -> Result<(), ScenarioError> {
-        let pos = |k: &str, v: f64| -> Result<(), ScenarioError> {
-            if v > 0.0 && v.is_finite() {
-                Ok(())
-            } else {
-                Err(bad(k, format!("must be > 0, got {v}")))
-            }
-        };
-        let nonneg = |k: &str, v: f64| -> Result<(), ScenarioError> {
-            if v >= 0.0 && v.is_finite() {
-                Ok(())
-            } else {
-                Err(bad(k, format!("must be >= 0, got {v}")))
-            }
-        };
-        let range = |k: &str, v: f64, lo: f64, hi: f64| -> Result<(), ScenarioError> {
-            if (lo..=hi).contains(&v) {
-                Ok(())
-            } else {
-                Err(bad(k, format!("must be in [{lo}, {hi}], got {v}")))
-            }
-        };
+        for (key, value, rule) in self.rules() {
+            rule.check(&key, value)?;
+        }
+        self.check_geometry()?;
+        self.check_built_parameters()?;
+        if self.sweep.is_some() {
+            self.expand()?;
+        }
+        Ok(())
+    }
+
+    /// Every numeric key with the rule it must satisfy (the specimen's only when it is
+    /// generated, the flow's only when the flow is on).
+    pub fn rules(&self) -> Vec<(String, f64, Rule)> {
+        use Rule::*;
+        let mut t: Vec<(String, f64, Rule)> = Vec::new();
+        let mut put = |k: &str, v: f64, r: Rule| t.push((k.to_string(), v, r));
         let m = &self.material;
-        pos("material.density_kg_m3", m.density_kg_m3)?;
-        pos("material.contact_modulus_gpa", m.contact_modulus_gpa)?;
-        nonneg("material.stiffness_ratio", m.stiffness_ratio)?;
-        nonneg("material.friction", m.friction)?;
-        pos("material.bond_modulus_gpa", m.bond_modulus_gpa)?;
-        nonneg("material.bond_stiffness_ratio", m.bond_stiffness_ratio)?;
-        pos(
-            "material.bond_tensile_strength_mpa",
-            m.bond_tensile_strength_mpa,
-        )?;
-        pos(
-            "material.bond_shear_strength_mpa",
-            m.bond_shear_strength_mpa,
-        )?;
-        range("material.bond_fraction", m.bond_fraction, 0.0, 1.0)?;
-        range(
-            "material.radius_multiplier_min",
-            m.radius_multiplier_min,
-            1e-6,
-            1.0,
-        )?;
-        range(
-            "material.radius_multiplier_max",
-            m.radius_multiplier_max,
-            m.radius_multiplier_min,
-            1.0,
-        )?;
-        range("material.local_damping", m.local_damping, 0.0, 1.0)?;
-        range("material.timestep_safety", m.timestep_safety, 0.01, 1.0)?;
+        put("material.density_kg_m3", m.density_kg_m3, Positive);
+        put(
+            "material.contact_modulus_gpa",
+            m.contact_modulus_gpa,
+            Positive,
+        );
+        put("material.stiffness_ratio", m.stiffness_ratio, NonNegative);
+        put("material.friction", m.friction, NonNegative);
+        put("material.bond_modulus_gpa", m.bond_modulus_gpa, Positive);
+        put(
+            "material.bond_stiffness_ratio",
+            m.bond_stiffness_ratio,
+            NonNegative,
+        );
+        let (sn, ss) = (m.bond_tensile_strength_mpa, m.bond_shear_strength_mpa);
+        put("material.bond_tensile_strength_mpa", sn, Positive);
+        put("material.bond_shear_strength_mpa", ss, Positive);
+        put("material.bond_fraction", m.bond_fraction, In(0.0, 1.0));
+        let lmin = m.radius_multiplier_min;
+        put("material.radius_multiplier_min", lmin, In(1e-6, 1.0));
+        let lmax = m.radius_multiplier_max;
+        put("material.radius_multiplier_max", lmax, In(lmin, 1.0));
+        put("material.local_damping", m.local_damping, In(0.0, 1.0));
+        put("material.timestep_safety", m.timestep_safety, In(0.01, 1.0));
         let sp = &self.specimen;
         if sp.load_from.is_none() {
             match sp.shape {
                 ShapeKind::Box => {
-                    pos("specimen.size_x_mm", sp.size_x_mm)?;
-                    pos("specimen.size_y_mm", sp.size_y_mm)?;
-                    pos("specimen.size_z_mm", sp.size_z_mm)?;
+                    put("specimen.size_x_mm", sp.size_x_mm, Positive);
+                    put("specimen.size_y_mm", sp.size_y_mm, Positive);
+                    put("specimen.size_z_mm", sp.size_z_mm, Positive);
                 }
                 ShapeKind::Cylinder => {
-                    pos("specimen.radius_mm", sp.radius_mm)?;
-                    pos("specimen.height_mm", sp.height_mm)?;
+                    put("specimen.radius_mm", sp.radius_mm, Positive);
+                    put("specimen.height_mm", sp.height_mm, Positive);
                 }
             }
-            pos("specimen.r_min_mm", sp.r_min_mm)?;
-            pos("specimen.r_max_mm", sp.r_max_mm)?;
+            put("specimen.r_min_mm", sp.r_min_mm, Positive);
+            put("specimen.r_max_mm", sp.r_max_mm, Positive);
+            let (lo, hi) = crate::specimen::REACHABLE_POROSITY;
+            put("specimen.porosity", sp.porosity, In(lo, hi));
+            put("specimen.seat_stress_mpa", sp.seat_stress_mpa, Positive);
+            if let Some(mu) = sp.generation_friction {
+                put("specimen.generation_friction", mu, In(0.0, 10.0));
+            }
+            put(
+                "specimen.growth_stages",
+                sp.growth_stages as f64,
+                AtLeast(1.0),
+            );
+            put(
+                "specimen.steps_per_stage",
+                sp.steps_per_stage as f64,
+                AtLeast(1.0),
+            );
+        }
+        let l = &self.loading;
+        put("loading.sigma_x_mpa", l.sigma_x_mpa, Positive);
+        put("loading.sigma_y_mpa", l.sigma_y_mpa, Positive);
+        put("loading.sigma_z_mpa", l.sigma_z_mpa, Positive);
+        put("loading.sigma_r_mpa", l.sigma_r_mpa, Positive);
+        put("loading.servo_speed_m_s", l.servo_speed_m_s, Positive);
+        put(
+            "loading.equilibrium_ratio",
+            l.equilibrium_ratio,
+            In(1e-6, 1.0),
+        );
+        put(
+            "loading.stress_tolerance",
+            l.stress_tolerance,
+            In(1e-6, 1.0),
+        );
+        put("loading.max_steps", l.max_steps as f64, AtLeast(1.0));
+        put("loading.hole_radius_mm", l.hole_radius_mm, NonNegative);
+        if l.hole_radius_mm > 0.0 {
+            put("loading.drill_stages", l.drill_stages as f64, AtLeast(1.0));
+        }
+        let f = &self.flow;
+        if f.enabled {
+            put("flow.nr", f.nr as f64, AtLeast(1.0));
+            put("flow.ntheta", f.ntheta as f64, AtLeast(3.0));
+            put("flow.nz", f.nz as f64, AtLeast(1.0));
+            put("flow.outer_radius_mm", f.outer_radius_mm, Positive);
+            put("flow.permeability_darcy", f.permeability_darcy, Positive);
+            put("flow.viscosity_cp", f.viscosity_cp, Positive);
+            put(
+                "flow.compressibility_1_pa",
+                f.compressibility_1_pa,
+                Positive,
+            );
+            put("flow.p_inner_mpa", f.p_inner_mpa, NonNegative);
+            let steps = f.dem_steps_per_iteration as f64;
+            put("flow.dem_steps_per_iteration", steps, AtLeast(1.0));
+            put(
+                "flow.seepage_interval",
+                f.seepage_interval as f64,
+                AtLeast(1.0),
+            );
+            put("flow.seepage_tolerance", f.seepage_tolerance, In(0.0, 1.0));
+            put("flow.k_sanded_darcy", f.k_sanded_darcy, Positive);
+            let (t, a) = (f.sanded_porosity_threshold, f.sanded_assigned_porosity);
+            put("flow.sanded_porosity_threshold", t, Open(0.0, 1.0));
+            put("flow.sanded_assigned_porosity", a, Open(0.0, 1.0));
+            put(
+                "flow.steady_iterations",
+                f.steady_iterations as f64,
+                AtLeast(1.0),
+            );
+            put("flow.steady_tolerance", f.steady_tolerance, NonNegative);
+            put(
+                "flow.steady_mass_tolerance",
+                f.steady_mass_tolerance,
+                NonNegative,
+            );
+            for (k, st) in self.schedule.iter().enumerate() {
+                put(&format!("schedule[{k}].p0_mpa"), st.p0_mpa, NonNegative);
+                put(
+                    &format!("schedule[{k}].max_time_s"),
+                    st.max_time_s,
+                    Positive,
+                );
+                if let Some(v) = st.sigma_h_max_mpa {
+                    put(&format!("schedule[{k}].sigma_h_max_mpa"), v, Positive);
+                }
+                if let Some(v) = st.sigma_h_min_mpa {
+                    put(&format!("schedule[{k}].sigma_h_min_mpa"), v, Positive);
+                }
+            }
+        }
+        let o = &self.output;
+        put("output.ring_spacing_mm", o.ring_spacing_mm, In(1e-3, 1.0));
+        put(
+            "output.ring_sphere_radius_mm",
+            o.ring_sphere_radius_mm,
+            Positive,
+        );
+        t
+    }
+
+    /// The rules that tie keys together: radii, the specimen, the hole and the flow grid.
+    fn check_geometry(&self) -> Result<(), ScenarioError> {
+        let (sp, l, f) = (&self.specimen, &self.loading, &self.flow);
+        if sp.load_from.is_none() {
             if sp.r_max_mm < sp.r_min_mm {
                 return Err(bad(
                     "specimen.r_max_mm",
@@ -511,26 +658,27 @@ impl Scenario {
                     ),
                 ));
             }
-            let (lo, hi) = crate::specimen::REACHABLE_POROSITY;
-            range("specimen.porosity", sp.porosity, lo, hi)?;
-            pos("specimen.seat_stress_mpa", sp.seat_stress_mpa)?;
-        }
-        let l = &self.loading;
-        for (k, v) in [
-            ("loading.sigma_x_mpa", l.sigma_x_mpa),
-            ("loading.sigma_y_mpa", l.sigma_y_mpa),
-            ("loading.sigma_z_mpa", l.sigma_z_mpa),
-            ("loading.sigma_r_mpa", l.sigma_r_mpa),
-        ] {
-            pos(k, v)?;
-        }
-        pos("loading.servo_speed_m_s", l.servo_speed_m_s)?;
-        range("loading.equilibrium_ratio", l.equilibrium_ratio, 1e-6, 1.0)?;
-        nonneg("loading.hole_radius_mm", l.hole_radius_mm)?;
-        if sp.load_from.is_none() {
-            let half = match sp.shape {
-                ShapeKind::Box => 0.5 * sp.size_x_mm.min(sp.size_y_mm),
-                ShapeKind::Cylinder => sp.radius_mm,
+            let shape = self.nominal_shape();
+            // The generator needs room for a few of the largest balls across the thinnest
+            // dimension (the same rule as `GenerationParams::validate`).
+            let thin = match shape {
+                Shape::Box { size } => size[0].min(size[1]).min(size[2]),
+                Shape::Cylinder { radius, height } => (2.0 * radius).min(height),
+            };
+            if thin < 4.0 * sp.r_max_mm {
+                return Err(bad(
+                    "specimen.r_max_mm",
+                    format!(
+                        "{} mm is too large for the specimen: its smallest dimension {thin} mm \
+                         must be at least 4 r_max_mm = {} mm",
+                        sp.r_max_mm,
+                        4.0 * sp.r_max_mm
+                    ),
+                ));
+            }
+            let half = match shape {
+                Shape::Box { size } => 0.5 * size[0].min(size[1]),
+                Shape::Cylinder { radius, .. } => radius,
             };
             if l.hole_radius_mm >= half {
                 return Err(bad(
@@ -542,80 +690,87 @@ impl Scenario {
                 ));
             }
         }
-        let f = &self.flow;
-        if f.enabled {
-            if l.hole_radius_mm == 0.0 {
-                return Err(bad(
-                    "loading.hole_radius_mm",
-                    "the flow needs a borehole (> 0)",
-                ));
-            }
-            pos("flow.permeability_darcy", f.permeability_darcy)?;
-            pos("flow.viscosity_cp", f.viscosity_cp)?;
-            pos("flow.compressibility_1_pa", f.compressibility_1_pa)?;
-            pos("flow.k_sanded_darcy", f.k_sanded_darcy)?;
-            if f.nr == 0 || f.nz == 0 || f.ntheta < 3 {
-                return Err(bad("flow.nr", "grid counts: nr >= 1, ntheta >= 3, nz >= 1"));
-            }
-            if !(0.0..=1.0).contains(&f.seepage_tolerance) {
-                return Err(bad(
-                    "flow.seepage_tolerance",
-                    format!(
-                        "must be in [0, 1] (a fraction of the ball radius), got {}",
-                        f.seepage_tolerance
-                    ),
-                ));
-            }
-            if f.dem_steps_per_iteration == 0 {
-                return Err(bad("flow.dem_steps_per_iteration", "must be >= 1"));
-            }
-            if f.outer_radius_mm <= l.hole_radius_mm {
+        if !f.enabled {
+            return Ok(());
+        }
+        if l.hole_radius_mm == 0.0 {
+            return Err(bad(
+                "loading.hole_radius_mm",
+                "the flow needs a borehole (> 0)",
+            ));
+        }
+        if f.outer_radius_mm <= l.hole_radius_mm {
+            return Err(bad(
+                "flow.outer_radius_mm",
+                format!(
+                    "{} mm must exceed the hole radius {} mm",
+                    f.outer_radius_mm, l.hole_radius_mm
+                ),
+            ));
+        }
+        if sp.load_from.is_none() {
+            let fits = self.nominal_shape().max_flow_radius();
+            if f.outer_radius_mm > fits * (1.0 + 1e-12) {
                 return Err(bad(
                     "flow.outer_radius_mm",
                     format!(
-                        "{} mm must exceed the hole radius {} mm",
-                        f.outer_radius_mm, l.hole_radius_mm
+                        "{} mm reaches outside the rock (at most {fits} mm, the largest \
+                         circle inside the specimen)",
+                        f.outer_radius_mm
                     ),
                 ));
             }
-            if sp.load_from.is_none() {
-                let fits = match sp.shape {
-                    ShapeKind::Box => 0.5 * sp.size_x_mm.min(sp.size_y_mm) * 1.5,
-                    ShapeKind::Cylinder => sp.radius_mm,
-                };
-                if f.outer_radius_mm > fits + 1e-9 {
-                    return Err(bad(
-                        "flow.outer_radius_mm",
-                        format!(
-                            "{} mm does not fit the sample (at most {fits} mm)",
-                            f.outer_radius_mm
-                        ),
-                    ));
-                }
-            }
-            if self.schedule.is_empty() {
-                return Err(bad(
-                    "schedule",
-                    "the flow needs at least one [[schedule]] step",
-                ));
-            }
-            for (k, s) in self.schedule.iter().enumerate() {
-                nonneg(&format!("schedule[{k}].p0_mpa"), s.p0_mpa)?;
-                pos(&format!("schedule[{k}].max_time_s"), s.max_time_s)?;
-                if let Some(v) = s.sigma_h_max_mpa {
-                    pos(&format!("schedule[{k}].sigma_h_max_mpa"), v)?;
-                }
-                if let Some(v) = s.sigma_h_min_mpa {
-                    pos(&format!("schedule[{k}].sigma_h_min_mpa"), v)?;
-                }
+        }
+        if self.schedule.is_empty() {
+            return Err(bad(
+                "schedule",
+                "the flow needs at least one [[schedule]] step",
+            ));
+        }
+        Ok(())
+    }
+
+    /// The specimen's shape as the scenario states it, in mm.
+    fn nominal_shape(&self) -> Shape {
+        let sp = &self.specimen;
+        match sp.shape {
+            ShapeKind::Box => Shape::Box {
+                size: [sp.size_x_mm, sp.size_y_mm, sp.size_z_mm],
+            },
+            ShapeKind::Cylinder => Shape::Cylinder {
+                radius: sp.radius_mm,
+                height: sp.height_mm,
+            },
+        }
+    }
+
+    /// The parameter structs a run builds, checked by their own validators: whatever the
+    /// table above misses, the run would refuse later, so it is refused here, under the
+    /// library's name for the field.
+    fn check_built_parameters(&self) -> Result<(), ScenarioError> {
+        let lib = |e: &dyn std::fmt::Display| ScenarioError::Invalid {
+            key: "scenario".into(),
+            message: e.to_string(),
+        };
+        self.dem_params().validate().map_err(|e| lib(&e))?;
+        self.ball_material().validate().map_err(|e| lib(&e))?;
+        self.bonding().material.validate().map_err(|e| lib(&e))?;
+        if self.specimen.load_from.is_none() {
+            self.generation().validate().map_err(|e| lib(&e))?;
+        }
+        if self.flow.enabled {
+            let c = self.coupling();
+            c.permeability.validate().map_err(|e| lib(&e))?;
+            let mut flow = c.flow;
+            flow.r_inner = self.loading.hole_radius_mm * MM;
+            flow.height = match self.specimen.shape {
+                ShapeKind::Box => self.specimen.size_z_mm,
+                ShapeKind::Cylinder => self.specimen.height_mm,
+            } * MM;
+            if self.specimen.load_from.is_none() {
+                flow.validate().map_err(|e| lib(&e))?;
             }
         }
-        if self.sweep.is_some() {
-            self.expand()?;
-        }
-        let o = &self.output;
-        range("output.ring_spacing_mm", o.ring_spacing_mm, 1e-3, 1.0)?;
-        pos("output.ring_sphere_radius_mm", o.ring_sphere_radius_mm)?;
         Ok(())
     }
 
@@ -801,3 +956,18 @@ impl Scenario {
             .collect()
     }
 }
+
+/// A parser message with every quoted input line cut to [`QUOTE_CHARS`] characters, so that
+/// a huge one-line file cannot produce a huge error.
+fn bounded(msg: &str) -> String {
+    msg.lines()
+        .map(|l| match l.char_indices().nth(QUOTE_CHARS) {
+            Some((i, _)) => format!("{} … ({} more characters)", &l[..i], l[i..].chars().count()),
+            None => l.to_string(),
+        })
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+/// How much of an input line an error message quotes.
+const QUOTE_CHARS: usize = 200;

@@ -35,6 +35,20 @@ pub enum Shape {
 }
 
 impl Shape {
+    /// The largest outer radius (m) of a flow grid centred on the specimen's axis that the
+    /// specimen admits: the grid must lie inside the rock, so a cylinder's own radius and a
+    /// box's inscribed circle (the paper's 60 mm grid in a 120 mm block). A grid reaching
+    /// past the rock's edge would read the empty corners as porosity near 1, sanded.
+    /// Scenario validation and the coupling both ask this one function.
+    pub fn max_flow_radius(&self) -> f64 {
+        match *self {
+            Shape::Box { size } => 0.5 * size[0].min(size[1]),
+            Shape::Cylinder { radius, .. } => radius,
+        }
+    }
+}
+
+impl Shape {
     /// The vertical borehole axis: the centre of the box or the cylinder axis.
     pub fn axis(&self) -> DVec2 {
         match *self {

@@ -13,7 +13,12 @@ pub fn python_readers(check: &str) -> bool {
         .output()
     {
         Ok(out) if out.status.success() => return true,
-        Ok(out) => String::from_utf8_lossy(&out.stderr).trim().to_string(),
+        // The import error is the last line of the traceback.
+        Ok(out) => String::from_utf8_lossy(&out.stderr)
+            .lines()
+            .rfind(|l| !l.trim().is_empty())
+            .unwrap_or_default()
+            .to_string(),
         Err(e) => format!("could not run python3 ({e})"),
     };
     let msg = format!(
