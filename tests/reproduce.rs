@@ -126,7 +126,8 @@ fn quick_v_shape_along_sigma_h_only_when_anisotropic() {
 /// quick TWC geometry. Like for like, Risnes takes the strength Table 2's micro-properties
 /// give in the virtual triaxial tests (docs/lab/envelope.json): the DEM width must lie within
 /// a factor of 2 of it. Against Table 1's stronger c = 4.3 MPa, φ = 46.5° (the paper's
-/// comparison) the DEM zone is wider: the ratio is printed and must stay within (1, 2.1).
+/// comparison) the DEM zone is wider, and within the same factor of 2 (the agreement table's
+/// criterion, `FACTOR`): the ratio must lie in (1, FACTOR].
 #[test]
 fn quick_twc_plastic_width_within_factor_two_of_risnes() {
     let out = tmp("twc");
@@ -146,6 +147,6 @@ fn quick_twc_plastic_width_within_factor_two_of_risnes() {
         "DEM/Risnes(DEM material) = {r}"
     );
     let r1 = dem / t1;
-    assert!(r1 > 1.0 && r1 < 2.1, "DEM/Risnes(Table 1) = {r1}");
+    assert!(r1 > 1.0 && r1 <= FACTOR, "DEM/Risnes(Table 1) = {r1}");
     let _ = std::fs::remove_dir_all(&out);
 }
