@@ -125,44 +125,21 @@ fn compaction_and_bonding() {
     }
 }
 
-fn ring_stress(s: &Specimen, radii: &[f64]) -> Vec<(f64, f64, f64)> {
-    let zc = 0.5 * s.shape.height();
-    let rm = 2.5e-3;
-    let mut spheres = Vec::new();
-    for &r in radii {
-        for k in 0..12 {
-            let a = k as f64 * std::f64::consts::PI / 6.0;
-            spheres.push(MeasureSphere {
-                centre: DVec3::new(s.axis.x + r * a.cos(), s.axis.y + r * a.sin(), zc),
-                radius: rm,
-            });
-        }
-    }
-    let m = s.measure(spheres.clone());
-    radii
+/// The number of balls and their total mass ρ·4/3·π·r³ (kg), from the radii alone.
+fn ball_mass(s: &Specimen, density: f64) -> (usize, f64) {
+    let r = &s.sim.particles.radius;
+    let m = r
         .iter()
-        .enumerate()
-        .map(|(i, &r)| {
-            let (mut sr, mut st, mut n) = (0.0, 0.0, 0);
-            for k in 0..12 {
-                let j = i * 12 + k;
-                if let Some(sig) = m[j].stress {
-                    let c = cylindrical_components(-sig, spheres[j].centre, s.axis).unwrap();
-                    sr += c.rr;
-                    st += c.tt;
-                    n += 1;
-                }
-            }
-            (r, sr / n as f64, st / n as f64)
-        })
-        .collect()
+        .map(|r| 4.0 / 3.0 * std::f64::consts::PI * r * r * r * density)
+        .sum();
+    (r.len(), m)
 }
 
-/// A hydrostatically loaded box: a measurement sphere at the centre returns the wall stress
-/// within 3 %. Then, bonded and drilled, rings of spheres show σr falling toward zero at the
-/// hole and σθ concentrated there above the far field; the softening stages are logged.
+/// A hydrostatically loaded box: the measurement spheres of the mid-plane return the wall
+/// stress within 3 %. Bonded and drilled, it loses what its balls weighed, and the softening
+/// stages are logged.
 #[test]
-fn hydrostatic_stress_and_drilling_concentration() {
+fn hydrostatic_stress_and_drilled_mass() {
     let mut p = small(0.40, Some(0.3), 9);
     p.shape = ShapeParams::Box {
         x: 0.064,
@@ -212,40 +189,163 @@ fn hydrostatic_stress_and_drilling_concentration() {
         steps_per_stage: 500,
         criterion: crit,
     };
-    let before = ring_stress(&s, &[11e-3, 22e-3]);
+    let (n_before, m_before) = ball_mass(&s, p.material.density);
     let rep = drill(&mut s, &d).unwrap();
+    let (n_after, m_after) = ball_mass(&s, p.material.density);
     assert!(rep.removed > 0 && rep.drilled_mass > 0.0);
-    assert!((s.drilled_mass - rep.drilled_mass).abs() < 1e-15);
+    // The drilled mass counted from the balls themselves, independently of the drilling
+    // code: the mass of the balls before drilling less the mass after. Each ball's mass
+    // ρ·4/3·π·r³ is within 6 units of roundoff u of its exact value on either side, and a
+    // recursive sum of k terms errs by at most (k − 1)·u·Σ|x| (Higham, Accuracy and
+    // Stability of Numerical Algorithms, §4.2); the three sums (before, after, drilled) have
+    // at most n_before terms, so they differ by at most (n_before + 5)·u·(M_before + M_after
+    // + M_drilled) to first order in u (the bound allows n_before + 8): about 4e-11 of the
+    // drilled mass for these 9,000 balls.
+    assert_eq!(n_before - n_after, rep.removed);
+    let counted = m_before - m_after;
+    let u = 0.5 * f64::EPSILON;
+    let bound = (n_before + 8) as f64 * u * (m_before + m_after + rep.drilled_mass);
+    assert!(
+        (counted - rep.drilled_mass).abs() <= bound,
+        "drilling reports {} kg, the balls lost {counted} kg (bound {bound} kg)",
+        rep.drilled_mass
+    );
+    assert_eq!(s.drilled_mass, rep.drilled_mass);
+    let total = s.remaining_mass() + s.drilled_mass;
+    assert!(((total - s.initial_mass) / s.initial_mass).abs() < 1e-12);
     let softening = s
         .log
         .iter()
         .filter(|r| r.detail.contains("softening stage"))
         .count();
     assert_eq!(softening, 9);
-    let after = ring_stress(&s, &[11e-3, 22e-3]);
-    let near = after[0];
-    eprintln!("ring (r, σr, σθ) before {before:?}\nafter {after:?}");
-    // σr drops toward the wall; σθ is concentrated there, above the far field.
-    assert!(
-        near.1 < 0.6 * before[0].1,
-        "σr near the hole {} vs {} before",
-        near.1,
-        before[0].1
-    );
-    assert!(
-        near.2 > 1.1 * target,
-        "σθ near the hole {} vs far field {target}",
-        near.2
-    );
-    assert!(
-        near.2 > 2.0 * near.1,
-        "σθ {} vs σr {} near the hole",
-        near.2,
-        near.1
-    );
-    // Mass accounting.
-    let total = s.remaining_mass() + s.drilled_mass;
-    assert!(((total - s.initial_mass) / s.initial_mass).abs() < 1e-12);
+}
+
+/// A fully and strongly bonded box, loaded hydrostatically well below its strength and
+/// drilled: no bond breaks, and the stress change on rings of measurement spheres about the
+/// hole is Lamé's elastic one (docs/physics.md §7.2 with σH = σh and Pw = 0).
+#[test]
+fn drilled_elastic_rock_follows_lame() {
+    let mut p = small(0.40, Some(0.3), 9);
+    let half = 0.032;
+    p.shape = ShapeParams::Box {
+        x: 2.0 * half,
+        y: 2.0 * half,
+        z: 0.012,
+    };
+    let mut s = generate(&p).unwrap();
+    // Every contact bonded with full-size bonds (λ̄ = 1) of strength 1e12 Pa, over a
+    // thousand times Table 2's: the rock stays linear elastic, the premise of Lamé's
+    // solution, as the break count below confirms.
+    bond(
+        &mut s,
+        &BondingParams {
+            fraction: 1.0,
+            multiplier_min: 1.0,
+            multiplier_max: 1.0,
+            material: sanding::dem::BondMaterial {
+                tensile_strength: 1e12,
+                shear_strength: 1e12,
+                ..Default::default()
+            },
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let target = 5e6;
+    let crit = EquilibriumCriterion {
+        max_steps: 100_000,
+        ..Default::default()
+    };
+    let out = load(
+        &mut s,
+        &Loading::Box {
+            sigma: [target; 3],
+            vertical_fixed: true,
+        },
+        0.5,
+        &crit,
+    )
+    .unwrap();
+    assert!(out.reached);
+    // Drill the paper's 8 mm hole and re-equilibrate, servo walls on (docs/physics.md §4.4).
+    let a = 8e-3;
+    let d = DrillParams {
+        radius: a,
+        stages: 10,
+        steps_per_stage: 500,
+        criterion: crit,
+    };
+    // Rings of 12 spheres of 2.5 mm, the first 0.5 mm clear of the hole, the last 5.5 mm
+    // clear of the walls.
+    let rm = 2.5e-3;
+    let radii = [11e-3, 14e-3, 18e-3, 24e-3];
+    let before: Vec<_> = radii.iter().map(|&r| ring_spheres(&s, r, rm)).collect();
+    drill(&mut s, &d).unwrap();
+    // Elastic throughout: no bond broke in tension or shear, only the hole's were removed.
+    assert_eq!(s.sim.broken[..2], [0, 0], "{:?}", s.sim.broken);
+
+    // The change drilling makes on each sphere, against Lamé's. Each sphere's own stress
+    // before drilling stands for its far field, so the fabric's share of its stress, which
+    // drilling leaves, cancels. Lamé's change per unit far-field stress σ is
+    // (σr, σθ) − (1, 1) for a free hole of radius a' in a ring of outer radius b under σ:
+    // σr = σ k (1 − a'²/r²), σθ = σ k (1 + a'²/r²), k = b²/(b² − a'²). The reference is the
+    // range over the two things the particle rock leaves open: the hole's edge, between the
+    // drilled radius a and a − r̄ (the balls left straddling the wall reach into the hole
+    // by their radius), and the outer boundary, a square of servo walls at σ, between the
+    // plate (b = ∞, Kirsch) and the inscribed ring (b = half the box width).
+    let rbar = s.sim.particles.radius.iter().sum::<f64>() / s.sim.particles.len() as f64;
+    for (i, &r) in radii.iter().enumerate() {
+        let after = ring_spheres(&s, r, rm);
+        let count = after.iter().map(|x| x.2).min().unwrap();
+        let change = |f: fn(&(f64, f64, usize)) -> f64| -> (f64, f64) {
+            let d: Vec<f64> = after
+                .iter()
+                .zip(&before[i])
+                .map(|(x, y)| (f(x) - f(y)) / target)
+                .collect();
+            let n = d.len() as f64;
+            let mean = d.iter().sum::<f64>() / n;
+            let var = d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0);
+            (mean, (var / n).sqrt())
+        };
+        let (dr, se_r) = change(|x| x.0);
+        let (dt, se_t) = change(|x| x.1);
+        let mut lo = (f64::INFINITY, f64::INFINITY);
+        let mut hi = (f64::NEG_INFINITY, f64::NEG_INFINITY);
+        for a1 in [a, a - rbar] {
+            for b in [f64::INFINITY, half] {
+                let (sr, st) = lame_sphere_average(a1, b, r, rm);
+                lo = (lo.0.min(sr - 1.0), lo.1.min(st - 1.0));
+                hi = (hi.0.max(sr - 1.0), hi.1.max(st - 1.0));
+            }
+        }
+        eprintln!(
+            "r {:.0} mm ({count}+ balls a sphere): Δσr/σ {dr:.3} ± {se_r:.3} in Lamé's \
+             [{:.3}, {:.3}]; Δσθ/σ {dt:.3} ± {se_t:.3} in [{:.3}, {:.3}]",
+            r * 1e3,
+            lo.0,
+            hi.0,
+            lo.1,
+            hi.1
+        );
+        // Tolerance. A sphere of 2.5 mm holds about nine balls (at least three here), whose
+        // few contacts carry its stress: before drilling the spheres of a ring scatter by
+        // about a third of σ about their mean. The mean of a ring's 12 spheres thus scatters
+        // by about 0.3σ/√12 ≈ 0.09σ, and the change on the same spheres by no more, since
+        // the fabric's share cancels. The change must lie within three standard errors of
+        // the ring mean, taken from its 12 spheres, of Lamé's range, and that standard error
+        // must be below 0.1σ, so that a noisy ring cannot pass on a wide tolerance.
+        assert!(count >= 3, "a sphere at r = {r} holds {count} balls");
+        for (what, v, se, lo, hi) in [("σr", dr, se_r, lo.0, hi.0), ("σθ", dt, se_t, lo.1, hi.1)]
+        {
+            assert!(se < 0.1, "Δ{what}/σ at r = {r}: standard error {se}");
+            assert!(
+                v > lo - 3.0 * se && v < hi + 3.0 * se,
+                "Δ{what}/σ at r = {r}: {v} ± {se} outside Lamé's [{lo}, {hi}]"
+            );
+        }
+    }
 }
 
 /// Save and load a prepared specimen exactly; other versions and truncated files refused;
@@ -300,4 +400,67 @@ fn save_load_and_bad_input() {
     assert!(s.save(&dir.join("missing/x.specimen")).is_err());
     assert!(Specimen::load(&f).is_ok());
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// σr, σθ (compression positive) and ball count of each of 12 measurement spheres of radius
+/// `rm` spaced evenly on the ring of radius `r` about the hole axis, at mid-height.
+fn ring_spheres(s: &Specimen, r: f64, rm: f64) -> Vec<(f64, f64, usize)> {
+    let zc = 0.5 * s.shape.height();
+    let spheres: Vec<MeasureSphere> = (0..12)
+        .map(|k| {
+            let a = k as f64 * std::f64::consts::PI / 6.0;
+            MeasureSphere {
+                centre: DVec3::new(s.axis.x + r * a.cos(), s.axis.y + r * a.sin(), zc),
+                radius: rm,
+            }
+        })
+        .collect();
+    s.measure(spheres.clone())
+        .iter()
+        .zip(&spheres)
+        .map(|(m, sp)| {
+            let c = cylindrical_components(-m.stress.unwrap(), sp.centre, s.axis).unwrap();
+            (c.rr, c.tt, m.count as usize)
+        })
+        .collect()
+}
+
+/// Lamé's thick cylinder, per unit outer stress (compression positive): a free hole of radius
+/// `a` in a ring whose outer radius `b` carries σ; `b = ∞` is the plate, Kirsch's solution
+/// (docs/physics.md §7.2) for σH = σh and Pw = 0. The in-plane tensor field is averaged over
+/// a measurement sphere of radius `rm` centred at distance `r` from the axis (plane strain:
+/// the field does not vary along z, so the sphere average is the disc average weighted by the
+/// chord 2·sqrt(rm² − ρ²)), then resolved on e_r, e_θ at the sphere's centre, as
+/// `cylindrical_components` resolves the measured tensor. Returns (σr, σθ). The field's
+/// Cartesian components are harmonic outside the hole, so the average equals the value at
+/// the centre to the quadrature's accuracy (1e-7 with 200² points), whatever the sphere's
+/// size, as long as it stays clear of the hole.
+fn lame_sphere_average(a: f64, b: f64, r: f64, rm: f64) -> (f64, f64) {
+    let k = if b.is_finite() {
+        b * b / (b * b - a * a)
+    } else {
+        1.0
+    };
+    let n = 200;
+    let h = 2.0 * rm / n as f64;
+    let (mut sxx, mut syy, mut w_sum) = (0.0, 0.0, 0.0);
+    for i in 0..n {
+        for j in 0..n {
+            let (dx, dy) = (-rm + (i as f64 + 0.5) * h, -rm + (j as f64 + 0.5) * h);
+            let rho2 = dx * dx + dy * dy;
+            if rho2 >= rm * rm {
+                continue;
+            }
+            let w = (rm * rm - rho2).sqrt();
+            let (x, y) = (r + dx, dy);
+            let q = (x * x + y * y).sqrt();
+            let (c, s) = (x / q, y / q);
+            let (sr, st) = (k * (1.0 - a * a / (q * q)), k * (1.0 + a * a / (q * q)));
+            // On e_x, e_y at the centre (on the x axis, so e_r = e_x and e_θ = e_y there).
+            sxx += w * (sr * c * c + st * s * s);
+            syy += w * (sr * s * s + st * c * c);
+            w_sum += w;
+        }
+    }
+    (sxx / w_sum, syy / w_sum)
 }
