@@ -150,10 +150,14 @@ fn high_p0_produces_more_sand_and_mass_is_conserved() {
         let n0 = c.state.origin.iter().filter(|o| !o[0].is_nan()).count();
         let produced = c.state.produced.len();
         assert_eq!(n0, c.spec.sim.particles.len() + produced);
-        // The breaks since drilling began concentrate at the hole: their density within
-        // twice the hole radius (a ring of 13.6 % of the block's area) is clearly above the
-        // block's mean (measured: 3.3× at P0 = 0.2 MPa, 1.5× at 8 MPa, where seepage also
-        // loads the outer rock).
+        // The breaks since drilling began concentrate at the hole: more of them lie within
+        // twice the hole radius than placement without regard to the hole would put there.
+        // Placed so, each break would fall in that ring with the probability q of its share
+        // of the block's area (13.6 %), and the count there would be binomial, of mean N q and
+        // standard deviation sqrt(N q (1 − q)). The count must exceed that mean by four
+        // standard deviations (one-sided p < 4e-5); were the breaks to come in clusters of
+        // four (a ball losing its bonds at once), the variance would be four times larger
+        // and the margin still two standard deviations.
         let t0 = c.spec.drill_time.unwrap();
         let r: Vec<f64> = c
             .spec
@@ -164,16 +168,19 @@ fn high_p0_produces_more_sand_and_mass_is_conserved() {
             .map(|b| (DVec2::new(b.point.x, b.point.y) - c.spec.axis).length())
             .collect();
         let near = r.iter().filter(|&&x| x < 12e-3).count();
+        let q = std::f64::consts::PI * (12e-3f64.powi(2) - 6e-3f64.powi(2))
+            / (0.05 * 0.05 - std::f64::consts::PI * 36e-6);
+        let n = r.len() as f64;
+        let uniform = n * q;
+        let sd = (n * q * (1.0 - q)).sqrt();
         eprintln!(
-            "breaks since drilling: {} of {} within 12 mm",
-            near,
+            "breaks since drilling: {near} of {} within 12 mm; uniform placement {uniform:.1} ± \
+             {sd:.1}",
             r.len()
         );
-        let ring = std::f64::consts::PI * (12e-3f64.powi(2) - 6e-3f64.powi(2))
-            / (0.05 * 0.05 - std::f64::consts::PI * 36e-6);
         assert!(
-            !r.is_empty() && near as f64 > 1.3 * ring * r.len() as f64,
-            "{near} of {}",
+            !r.is_empty() && near as f64 > uniform + 4.0 * sd,
+            "{near} of {} within 12 mm; uniform placement {uniform:.1} ± {sd:.1}",
             r.len()
         );
         // The record has one row per iteration with the flow rate into the hole.
