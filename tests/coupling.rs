@@ -153,11 +153,11 @@ fn high_p0_produces_more_sand_and_mass_is_conserved() {
         // The breaks since drilling began concentrate at the hole: more of them lie within
         // twice the hole radius than placement without regard to the hole would put there.
         // Placed so, each break would fall in that ring with the probability q of its share
-        // of the block's area (13.6 %), and the count there would be binomial, of mean N q and
-        // standard deviation sqrt(N q (1 − q)). The count must exceed that mean by four
-        // standard deviations (one-sided p < 4e-5); were the breaks to come in clusters of
-        // four (a ball losing its bonds at once), the variance would be four times larger
-        // and the margin still two standard deviations.
+        // of the block's area outside the hole (14.2 %), and the count there would be
+        // binomial, of mean N q and standard deviation sqrt(N q (1 − q)). The count must
+        // exceed that mean by four standard deviations (one-sided p < 4e-5); were the breaks
+        // to come in clusters of four (a ball losing its bonds at once), the variance would
+        // be four times larger and the margin still two standard deviations.
         let t0 = c.spec.drill_time.unwrap();
         let r: Vec<f64> = c
             .spec
