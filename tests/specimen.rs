@@ -269,11 +269,12 @@ fn drilled_elastic_rock_follows_lame() {
     .unwrap();
     assert!(out.reached);
     // Drill the paper's 8 mm hole and re-equilibrate, servo walls on (docs/physics.md §4.4).
+    // Bonds this strong cannot break on a sudden unloading, so fewer softening stages do.
     let a = 8e-3;
     let d = DrillParams {
         radius: a,
-        stages: 10,
-        steps_per_stage: 500,
+        stages: 4,
+        steps_per_stage: 300,
         criterion: crit,
     };
     // Rings of 12 spheres of 2.5 mm, the first 0.5 mm clear of the hole, the last 5.5 mm
