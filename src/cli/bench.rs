@@ -4,7 +4,9 @@ use std::path::PathBuf;
 use anyhow::{bail, Context};
 use clap::{Args, ValueEnum};
 use glam::DVec3;
-use sanding::bench::{prepare, read_packing, run_case, run_liggghts, BenchModel, LIGGGHTS_HINT};
+use sanding::bench::liggghts::{input_dir, run_liggghts, LIGGGHTS_HINT};
+use sanding::bench::packing::{bounding_box, read_packing, tile_packing};
+use sanding::bench::{prepare, run_case, BenchModel};
 
 #[derive(Debug, Clone, Copy, ValueEnum, PartialEq, Eq)]
 pub enum Case {
@@ -84,16 +86,6 @@ pub struct BenchArgs {
     split_stages: bool,
 }
 
-/// The repository's `bench/` folder: `./bench` when run from a clone, else the one in the
-/// source tree this binary was built from.
-fn default_bench_dir() -> PathBuf {
-    let here = PathBuf::from("bench");
-    if here.join("liggghts-bench.in").is_file() {
-        return here;
-    }
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("bench")
-}
-
 /// `n` comma-separated numbers given to `flag` (whose value is spelled `names`).
 fn parse_numbers(s: &str, n: usize, flag: &str, names: &str) -> anyhow::Result<Vec<f64>> {
     let v: Vec<f64> = s
@@ -141,12 +133,12 @@ pub fn run(a: BenchArgs) -> anyhow::Result<()> {
         let Some(balls) = packing.as_deref() else {
             bail!("--tile needs a --packing file to scale");
         };
-        let b = bounds.unwrap_or_else(|| sanding::bench::bounding_box(balls));
-        let tiled = sanding::bench::tile_packing(balls, b, [v[0], v[1], v[2]])
-            .map_err(|e| anyhow::anyhow!("--tile: {e}"))?;
+        let b = bounds.unwrap_or_else(|| bounding_box(balls));
+        let f = [v[0], v[1], v[2]];
+        let tiled = tile_packing(balls, b, f).map_err(|e| anyhow::anyhow!("--tile: {e}"))?;
         packing = Some(tiled.balls);
         bounds = Some(tiled.bounds);
-        tile = Some([v[0], v[1], v[2]]);
+        tile = Some(f);
     }
     let model = match (a.model, packing.is_some()) {
         (Model::Table2, _) | (Model::Auto, false) => BenchModel::Table2,
@@ -210,14 +202,7 @@ pub fn run(a: BenchArgs) -> anyhow::Result<()> {
             }
         }
         if a.liggghts {
-            let dir = a.liggghts_input.clone().unwrap_or_else(|| {
-                a.packing
-                    .as_deref()
-                    .and_then(|p| p.parent())
-                    .filter(|d| d.join("liggghts-bench.in").is_file())
-                    .map(|d| d.to_path_buf())
-                    .unwrap_or_else(default_bench_dir)
-            });
+            let dir = input_dir(a.liggghts_input.as_deref(), a.packing.as_deref());
             let ranks = rayon::current_num_threads();
             if !a.json {
                 eprintln!(

@@ -1,0 +1,214 @@
+//! The stepping benchmark behind `sanding bench`: steady stepping of a dense packing,
+//! without and with parallel bonds, timed per stage. [`packing`] reads and scales the
+//! packing file; [`liggghts`] runs LIGGGHTS on the same input for comparison.
+
+pub mod liggghts;
+pub mod packing;
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use glam::DVec3;
+use serde::Serialize;
+
+use crate::dem::{
+    box_walls, BallMaterial, BondMaterial, DemError, DemParams, Simulation, Stiffness,
+};
+use crate::specimen::packing::{grow_in_box, GrowParams};
+
+/// What went wrong in a benchmark, naming the file, line or run at fault.
+#[derive(Debug, thiserror::Error)]
+pub enum BenchError {
+    /// A packing file that cannot be benchmarked; `line` is 1-based, `None` for the whole file.
+    #[error(
+        "packing file {}{}: {message}",
+        .path.display(),
+        .line.map(|l| format!(" line {l}")).unwrap_or_default()
+    )]
+    Packing {
+        path: PathBuf,
+        line: Option<usize>,
+        message: String,
+    },
+    /// Tile factors that cannot scale the packing.
+    #[error("{0}")]
+    Tile(String),
+    /// A missing or malformed LIGGGHTS input or data file.
+    #[error("LIGGGHTS input {}: {message}", .path.display())]
+    LiggghtsInput { path: PathBuf, message: String },
+    /// LIGGGHTS ran but left no timing in its log.
+    #[error("LIGGGHTS run failed ({status}): {output}")]
+    LiggghtsRun { status: String, output: String },
+    #[error("{}: {source}", .path.display())]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error(transparent)]
+    Dem(#[from] DemError),
+}
+
+impl BenchError {
+    pub(crate) fn io(path: impl Into<PathBuf>) -> impl FnOnce(std::io::Error) -> Self {
+        let path = path.into();
+        move |source| BenchError::Io { path, source }
+    }
+}
+
+/// Contact model of the benchmark.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BenchModel {
+    /// Table 2 micro-properties (PFC4 stiffness from E_c = 7 GPa, μ = 1.5), time step from
+    /// the critical step.
+    Table2,
+    /// the benchmark LIGGGHTS input (`bench/`)'s model: kn = 1e6 N/m, kt = 0.5e6 N/m, μ = 0.5, walls
+    /// kn = 1e6 N/m, Δt = 1e-7 s. Use it on the benchmark packing (`bench/`), whose overlaps are large.
+    Liggghts,
+}
+
+impl BenchModel {
+    pub fn material(&self) -> BallMaterial {
+        match self {
+            BenchModel::Table2 => BallMaterial::default(),
+            BenchModel::Liggghts => BallMaterial {
+                density: 2650.0,
+                stiffness: Stiffness::Direct { kn: 1e6, ks: 0.5e6 },
+                friction: 0.5,
+            },
+        }
+    }
+}
+
+/// One benchmark case's figures (the keys of `sanding bench --json`).
+#[derive(Clone, Debug, Serialize)]
+pub struct BenchResult {
+    pub case: String,
+    pub threads: usize,
+    pub particles: usize,
+    pub contacts_start: usize,
+    pub contacts: usize,
+    /// Listed neighbour pairs (within the skin) at the end.
+    pub pairs: usize,
+    pub bonds_start: usize,
+    pub bonds: usize,
+    pub steps: u64,
+    pub dt: f64,
+    pub seconds_per_step: f64,
+    pub particle_steps_per_s: f64,
+    pub stage_seconds: std::collections::BTreeMap<String, f64>,
+    pub rebuilds: u64,
+    /// CPU time (user + system, all threads) per step, from `/proc/self/stat` (Linux);
+    /// unlike `seconds_per_step` it hardly changes when other jobs share the cores.
+    pub cpu_seconds_per_step: Option<f64>,
+    pub state_hash: String,
+}
+
+/// CPU time of this process so far (s); `None` off Linux. It reads `/proc/self/stat`
+/// here, beside the wall clock, because [`run_case`] reports CPU seconds per step next to
+/// wall seconds per step over the same timed steps.
+pub fn process_cpu_seconds() -> Option<f64> {
+    let s = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the command name (which is in parentheses and may hold spaces).
+    let rest = &s[s.rfind(')')? + 2..];
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let utime: f64 = f.get(11)?.parse().ok()?;
+    let stime: f64 = f.get(12)?.parse().ok()?;
+    // USER_HZ is 100 on every Linux configuration in use.
+    Some((utime + stime) / 100.0)
+}
+
+/// Builds the benchmark specimen: the given packing (with walls at `bounds`, or at its
+/// bounding box), or a generated one of `particles` balls.
+pub fn prepare(
+    packing: Option<&[(DVec3, f64)]>,
+    bounds: Option<(DVec3, DVec3)>,
+    particles: usize,
+    model: BenchModel,
+    seed: u64,
+) -> Result<Simulation, BenchError> {
+    let mat = model.material();
+    let params = DemParams::default();
+    let mut sim = match packing {
+        Some(balls) => {
+            let mut sim = Simulation::new(params, seed)?;
+            for &(x, r) in balls {
+                sim.add_ball(x, r, &mat)?;
+            }
+            let (lo, hi) = bounds.unwrap_or_else(|| packing::bounding_box(balls));
+            let kw = match model {
+                BenchModel::Liggghts => 1e6,
+                BenchModel::Table2 => mat.stiffness.ball(0.85e-3).0,
+            };
+            for w in box_walls(lo, hi, kw)? {
+                sim.add_wall(w);
+            }
+            sim.reorder_spatially();
+            sim
+        }
+        None => grow_in_box(&GrowParams::bench(particles, seed), &mat, params)?,
+    };
+    match model {
+        BenchModel::Liggghts => sim.set_timestep(1e-7)?,
+        BenchModel::Table2 => {
+            sim.update_timestep();
+        }
+    }
+    Ok(sim)
+}
+
+/// Runs one case on a copy of `base`: `warmup` untimed steps, then `steps` timed ones, on
+/// the fused or (`split_stages`) the split path of stages 5–7.
+pub fn run_case(
+    base: &Simulation,
+    bonded: bool,
+    warmup: u64,
+    steps: u64,
+    split_stages: bool,
+) -> Result<BenchResult, BenchError> {
+    let mut sim = base.clone();
+    sim.split_stages = split_stages;
+    if bonded {
+        sim.bond_random_contacts(0.3, (1e-3, 1.0), 1e-9, &BondMaterial::default())?;
+        let crit = sim.critical_timestep() * sim.params.timestep_safety;
+        if crit < sim.dt {
+            sim.dt = crit;
+        }
+    }
+    sim.run(warmup)?;
+    let contacts_start = sim.contact_count();
+    let bonds_start = sim.intact_bond_count();
+    sim.times = Default::default();
+    let rebuilds0 = sim.rebuilds();
+    let cpu0 = process_cpu_seconds();
+    let t0 = Instant::now();
+    sim.run(steps)?;
+    let wall = t0.elapsed().as_secs_f64();
+    let cpu = process_cpu_seconds()
+        .zip(cpu0)
+        .map(|(b, a)| (b - a) / steps.max(1) as f64);
+    let n = sim.particles.len();
+    Ok(BenchResult {
+        case: if bonded { "bonded" } else { "linear" }.into(),
+        threads: rayon::current_num_threads(),
+        particles: n,
+        contacts_start,
+        contacts: sim.contact_count(),
+        pairs: sim.pairs().len(),
+        bonds_start,
+        bonds: sim.intact_bond_count(),
+        steps,
+        dt: sim.dt,
+        seconds_per_step: wall / steps.max(1) as f64,
+        particle_steps_per_s: n as f64 * steps as f64 / wall,
+        stage_seconds: sim
+            .times
+            .named()
+            .iter()
+            .map(|(k, v)| (k.to_string(), *v))
+            .collect(),
+        rebuilds: sim.rebuilds() - rebuilds0,
+        cpu_seconds_per_step: cpu,
+        state_hash: format!("{:016x}", sim.state_hash()),
+    })
+}
