@@ -1,4 +1,5 @@
-//! The benchmark packing: reading a packing file and scaling it by copies or crops for the cost-against-size curve.
+//! The benchmark packing: reading a packing file, refusing one that cannot be benchmarked,
+//! and scaling it by copies or crops for the cost-against-size curve.
 
 use std::io::{BufRead, BufReader, Read};
 use std::path::Path;
@@ -9,7 +10,7 @@ use super::BenchError;
 
 /// Reads whitespace-separated `x y z radius` lines in metres (`#` starts a comment);
 /// a `.gz` file is decompressed. Refuses, naming the file and line, a line that is not four
-/// numbers.
+/// finite numbers, a radius that is not positive, and a file without balls.
 pub fn read_packing(path: &Path) -> Result<Vec<(DVec3, f64)>, BenchError> {
     let bad = |line: Option<usize>, message: String| BenchError::Packing {
         path: path.to_path_buf(),
@@ -42,9 +43,59 @@ pub fn read_packing(path: &Path) -> Result<Vec<(DVec3, f64)>, BenchError> {
             ));
         }
         let (x, r) = (DVec3::new(v[0], v[1], v[2]), v[3]);
+        // `parse` accepts `nan` and `inf`, which would poison the cell list.
+        if !x.is_finite() {
+            return Err(bad(at, format!("centre must be finite, got {x}")));
+        }
+        if !(r > 0.0 && r.is_finite()) {
+            return Err(bad(
+                at,
+                format!("radius must be positive and finite, got {r}"),
+            ));
+        }
         out.push((x, r));
     }
+    if out.is_empty() {
+        return Err(bad(None, "no balls (only blank or comment lines)".into()));
+    }
     Ok(out)
+}
+
+/// A packing file's balls and the wall box they are benchmarked in.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Packing {
+    /// Centre and radius of each ball.
+    pub balls: Vec<(DVec3, f64)>,
+    /// The wall box `(lo, hi)`.
+    pub bounds: (DVec3, DVec3),
+}
+
+/// Reads a packing ([`read_packing`]) and its wall box: `bounds` if given, else the balls'
+/// bounding box, refused when it has no finite extent along an axis (balls far from the
+/// origin whose radii vanish beside their coordinates).
+pub fn load_packing(path: &Path, bounds: Option<(DVec3, DVec3)>) -> Result<Packing, BenchError> {
+    let balls = read_packing(path)?;
+    if let Some(bounds) = bounds {
+        return Ok(Packing { balls, bounds });
+    }
+    let (lo, hi) = bounding_box(&balls);
+    for (a, name) in ["x", "y", "z"].iter().enumerate() {
+        let extent = hi[a] - lo[a];
+        if !(extent > 0.0 && extent.is_finite()) {
+            return Err(BenchError::Packing {
+                path: path.to_path_buf(),
+                line: None,
+                message: format!(
+                    "the balls' bounding box {lo} to {hi} has extent {extent} along {name}; \
+                     give the walls (--box)"
+                ),
+            });
+        }
+    }
+    Ok(Packing {
+        balls,
+        bounds: (lo, hi),
+    })
 }
 
 /// A packing scaled by [`tile_packing`].
@@ -135,6 +186,123 @@ pub fn bounding_box(balls: &[(DVec3, f64)]) -> (DVec3, DVec3) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::path::PathBuf;
+
+    /// A packing file `name` holding `text`, in a folder of its own for this test.
+    fn packing_file(name: &str, text: &str) -> PathBuf {
+        let dir = std::env::temp_dir().join(format!("sanding-packing-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join(name);
+        std::fs::write(&p, text).unwrap();
+        p
+    }
+
+    /// The error for `text`, checked to name the file and, if `line` is given, the line.
+    fn refusal(
+        name: &str,
+        text: &str,
+        line: Option<usize>,
+        bounds: Option<(DVec3, DVec3)>,
+    ) -> String {
+        let p = packing_file(name, text);
+        let e = load_packing(&p, bounds).unwrap_err();
+        assert!(
+            matches!(&e, BenchError::Packing { path, line: l, .. } if *path == p && *l == line),
+            "{e:?}"
+        );
+        let m = e.to_string();
+        assert!(m.contains(&p.display().to_string()), "{m}");
+        if let Some(l) = line {
+            assert!(m.contains(&format!("line {l}:")), "{m}");
+        }
+        std::fs::remove_file(&p).unwrap();
+        m
+    }
+
+    #[test]
+    fn reads_balls_skipping_comments_and_blank_lines() {
+        let p = packing_file(
+            "good.txt",
+            "# x y z r\n\n0 0 0 1e-3\n 1e-2 0 0 2e-3 # second\n",
+        );
+        let Packing {
+            balls,
+            bounds: (lo, hi),
+        } = load_packing(&p, None).unwrap();
+        assert_eq!(
+            balls,
+            [(DVec3::ZERO, 1e-3), (DVec3::new(1e-2, 0.0, 0.0), 2e-3)]
+        );
+        assert_eq!(lo, DVec3::new(-1e-3, -2e-3, -2e-3));
+        assert_eq!(hi, DVec3::new(1e-2 + 2e-3, 2e-3, 2e-3));
+        std::fs::remove_file(&p).unwrap();
+    }
+
+    #[test]
+    fn a_missing_file_is_an_io_error_naming_it() {
+        let p = std::env::temp_dir().join("sanding-packing-no-such-file.txt");
+        let e = read_packing(&p).unwrap_err();
+        assert!(
+            matches!(&e, BenchError::Io { path, .. } if *path == p),
+            "{e:?}"
+        );
+    }
+
+    #[test]
+    fn refuses_a_file_without_balls() {
+        let m = refusal("empty.txt", "", None, None);
+        assert!(m.contains("no balls"), "{m}");
+        let m = refusal("comments.txt", "# only a comment\n\n", None, None);
+        assert!(m.contains("no balls"), "{m}");
+    }
+
+    #[test]
+    fn refuses_a_line_that_is_not_four_numbers() {
+        let m = refusal("three.txt", "0 0 0 1\n0 0 1\n", Some(2), None);
+        assert!(m.contains("got 3"), "{m}");
+        let m = refusal("five.txt", "0 0 0 1 1\n", Some(1), None);
+        assert!(m.contains("got 5"), "{m}");
+        let m = refusal("word.txt", "# c\n0 0 zero 1\n", Some(2), None);
+        assert!(m.contains("\"0 0 zero 1\""), "{m}");
+    }
+
+    #[test]
+    fn refuses_a_radius_that_is_not_positive_and_finite() {
+        for (k, r) in ["0", "-1e-3", "nan", "inf"].iter().enumerate() {
+            let m = refusal(
+                &format!("r{k}.txt"),
+                &format!("0 0 0 1e-3\n1 1 1 {r}\n"),
+                Some(2),
+                None,
+            );
+            assert!(m.contains("radius must be positive"), "{m}");
+        }
+    }
+
+    #[test]
+    fn refuses_coordinates_that_are_not_finite() {
+        for (k, x) in ["NaN", "inf", "-infinity"].iter().enumerate() {
+            let m = refusal(
+                &format!("x{k}.txt"),
+                &format!("0 {x} 0 1e-3\n"),
+                Some(1),
+                None,
+            );
+            assert!(m.contains("centre must be finite"), "{m}");
+        }
+    }
+
+    /// Without walls, a bounding box of no extent is refused; with walls the packing is read.
+    #[test]
+    fn refuses_a_degenerate_bounding_box_without_walls() {
+        let text = "1e20 0 0 1e-10\n";
+        let m = refusal("flat.txt", text, None, None);
+        assert!(m.contains("along x"), "{m}");
+        let p = packing_file("flat-walls.txt", text);
+        let walls = (DVec3::ZERO, DVec3::splat(1.0));
+        assert_eq!(load_packing(&p, Some(walls)).unwrap().bounds, walls);
+        std::fs::remove_file(&p).unwrap();
+    }
 
     /// Copies keep every ball and shift by the balls' own extent; a fraction keeps only the
     /// balls wholly inside the cropped box; other factors are refused with the axis named.

@@ -5,7 +5,7 @@ use anyhow::{bail, Context};
 use clap::{Args, ValueEnum};
 use glam::DVec3;
 use sanding::bench::liggghts::{input_dir, run_liggghts, LIGGGHTS_HINT};
-use sanding::bench::packing::{bounding_box, read_packing, tile_packing};
+use sanding::bench::packing::{load_packing, tile_packing, Packing};
 use sanding::bench::{prepare, run_case, BenchModel};
 
 #[derive(Debug, Clone, Copy, ValueEnum, PartialEq, Eq)]
@@ -34,10 +34,12 @@ pub enum Model {
 /// --threads.
 #[derive(Debug, Args)]
 pub struct BenchArgs {
-    /// Packing file: whitespace-separated `x y z radius` in metres, `#` comments, `.gz` ok.
+    /// Packing file: whitespace-separated `x y z radius` in metres (finite, radius > 0), `#`
+    /// comments, `.gz` ok.
     #[arg(long)]
     packing: Option<PathBuf>,
-    /// Six walls at X0,Y0,Z0,X1,Y1,Z1 (m); default: the packing's bounding box.
+    /// Six walls at X0,Y0,Z0,X1,Y1,Z1 (m); default: the packing's bounding box (refused if
+    /// it has no extent along an axis).
     #[arg(long, value_name = "X0,Y0,Z0,X1,Y1,Z1")]
     r#box: Option<String>,
     /// Worker threads (default: all cores).
@@ -125,19 +127,25 @@ pub fn run(a: BenchArgs) -> anyhow::Result<()> {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()?;
-    let mut bounds = a.r#box.as_deref().map(parse_box).transpose()?;
-    let mut packing = a.packing.as_deref().map(read_packing).transpose()?;
+    let bounds = a.r#box.as_deref().map(parse_box).transpose()?;
+    let mut packing = a
+        .packing
+        .as_deref()
+        .map(|p| load_packing(p, bounds))
+        .transpose()?;
     let mut tile = None;
     if let Some(t) = a.tile.as_deref() {
         let v = parse_numbers(t, 3, "--tile", "FX,FY,FZ")?;
-        let Some(balls) = packing.as_deref() else {
+        let Some(p) = packing.as_ref() else {
             bail!("--tile needs a --packing file to scale");
         };
-        let b = bounds.unwrap_or_else(|| bounding_box(balls));
         let f = [v[0], v[1], v[2]];
-        let tiled = tile_packing(balls, b, f).map_err(|e| anyhow::anyhow!("--tile: {e}"))?;
-        packing = Some(tiled.balls);
-        bounds = Some(tiled.bounds);
+        let tiled =
+            tile_packing(&p.balls, p.bounds, f).map_err(|e| anyhow::anyhow!("--tile: {e}"))?;
+        packing = Some(Packing {
+            balls: tiled.balls,
+            bounds: tiled.bounds,
+        });
         tile = Some(f);
     }
     let model = match (a.model, packing.is_some()) {
@@ -155,7 +163,13 @@ pub fn run(a: BenchArgs) -> anyhow::Result<()> {
             );
         }
         let t0 = std::time::Instant::now();
-        let base = prepare(packing.as_deref(), bounds, a.particles, model, a.seed)?;
+        let base = prepare(
+            packing.as_ref().map(|p| p.balls.as_slice()),
+            packing.as_ref().map(|p| p.bounds),
+            a.particles,
+            model,
+            a.seed,
+        )?;
         if !a.json {
             eprintln!("prepared in {:.1} s", t0.elapsed().as_secs_f64());
         }
