@@ -31,6 +31,7 @@
 
 pub mod analytical;
 pub mod bench;
+pub mod cancel;
 pub mod coupling;
 pub mod dem;
 pub mod flow;

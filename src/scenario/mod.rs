@@ -5,6 +5,7 @@
 //! Built-in presets cover every case of the paper (docs/physics.md §8.1).
 
 pub mod cache;
+pub mod checkpoint;
 pub mod presets;
 pub mod run;
 

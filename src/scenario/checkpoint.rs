@@ -1,0 +1,117 @@
+//! The framing of a run's checkpoint file: a magic tag, the format version, the payload's
+//! length and its CRC-32, then the payload. A checkpoint that was truncated, emptied or had a
+//! byte flipped is refused as damaged before any of it is decoded, so a damaged file can
+//! neither crash a resume nor silently change its results.
+
+use std::path::{Path, PathBuf};
+
+/// The first bytes of every run checkpoint.
+pub const MAGIC: &[u8; 8] = b"SANDRUN\0";
+/// Version of the run checkpoint format (3: length and CRC-32 of the payload).
+pub const VERSION: u32 = 3;
+/// magic, version, payload length (u64), CRC-32 of the payload (u32).
+const HEADER: usize = 8 + 4 + 8 + 4;
+
+/// The name of the newest checkpoint in a run folder.
+pub const FILE: &str = "checkpoint.bin";
+/// The one before it, kept so that a damaged newest one is not the end of the run.
+pub const PREVIOUS: &str = "checkpoint.prev.bin";
+
+/// Why a checkpoint file cannot be used.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum Damage {
+    #[error("it is not a sanding checkpoint")]
+    NotACheckpoint,
+    #[error("checkpoint version {found}, this build reads {VERSION}")]
+    Version { found: u32 },
+    #[error("checkpoint damaged: {0}")]
+    Damaged(&'static str),
+}
+
+/// The framed bytes of `payload`.
+pub fn seal(payload: &[u8]) -> Vec<u8> {
+    let mut b = Vec::with_capacity(HEADER + payload.len());
+    b.extend_from_slice(MAGIC);
+    b.extend_from_slice(&VERSION.to_le_bytes());
+    b.extend_from_slice(&(payload.len() as u64).to_le_bytes());
+    b.extend_from_slice(&crc32fast::hash(payload).to_le_bytes());
+    b.extend_from_slice(payload);
+    b
+}
+
+/// The payload of framed bytes, once its length and checksum hold.
+pub fn open(b: &[u8]) -> Result<&[u8], Damage> {
+    if b.is_empty() {
+        return Err(Damage::Damaged("the file is empty"));
+    }
+    if b.len() < 12 || &b[..8] != MAGIC {
+        return Err(if b.len() < 8 && MAGIC.starts_with(b) {
+            Damage::Damaged("the file is truncated")
+        } else {
+            Damage::NotACheckpoint
+        });
+    }
+    let found = u32::from_le_bytes(b[8..12].try_into().expect("4 bytes"));
+    if found != VERSION {
+        return Err(Damage::Version { found });
+    }
+    if b.len() < HEADER {
+        return Err(Damage::Damaged("the file is truncated"));
+    }
+    let len = u64::from_le_bytes(b[12..20].try_into().expect("8 bytes"));
+    let crc = u32::from_le_bytes(b[20..24].try_into().expect("4 bytes"));
+    let payload = &b[HEADER..];
+    if payload.len() as u64 != len {
+        return Err(Damage::Damaged(if (payload.len() as u64) < len {
+            "the file is truncated"
+        } else {
+            "the file is longer than it says"
+        }));
+    }
+    if crc32fast::hash(payload) != crc {
+        return Err(Damage::Damaged("its checksum does not match"));
+    }
+    Ok(payload)
+}
+
+/// The paths of the newest and the previous checkpoint of a run folder.
+pub fn paths(dir: &Path) -> (PathBuf, PathBuf) {
+    (dir.join(FILE), dir.join(PREVIOUS))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_damage_is_refused() {
+        let payload: Vec<u8> = (0..1000u32).map(|i| (i * 7 % 251) as u8).collect();
+        let good = seal(&payload);
+        assert_eq!(open(&good).unwrap(), &payload[..]);
+        assert_eq!(open(&[]), Err(Damage::Damaged("the file is empty")));
+        for cut in [1, 7, 12, 20, HEADER, good.len() - 1] {
+            assert!(
+                matches!(open(&good[..cut]), Err(Damage::Damaged(_))),
+                "cut at {cut}"
+            );
+        }
+        // Every single flipped bit of the payload, length or checksum is caught.
+        for i in 12..good.len() {
+            for bit in 0..8 {
+                let mut b = good.clone();
+                b[i] ^= 1 << bit;
+                assert!(
+                    matches!(open(&b), Err(Damage::Damaged(_))),
+                    "byte {i} bit {bit}"
+                );
+            }
+        }
+        let mut b = good.clone();
+        b[8] = 2;
+        assert_eq!(open(&b), Err(Damage::Version { found: 2 }));
+        assert_eq!(
+            open(b"not a checkpoint at all"),
+            Err(Damage::NotACheckpoint)
+        );
+    }
+}
