@@ -34,6 +34,10 @@ enum Command {
     Lab(Box<cli::lab::LabArgs>),
 }
 
+/// Exit status of a run stopped by Ctrl-C, SIGTERM, SIGHUP or `--stop-after` with its
+/// checkpoint written (`sanding resume DIR` continues it); 1 is any error.
+const STOPPED_EXIT: i32 = 130;
+
 fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
@@ -49,7 +53,14 @@ fn main() {
     };
     if let Err(e) = result {
         eprintln!("error: {}", chain(&e));
-        std::process::exit(1);
+        // A run stopped on request with its state saved is not a failure of the input.
+        let stopped = e.chain().any(|c| {
+            matches!(
+                c.downcast_ref::<sanding::scenario::run::RunError>(),
+                Some(sanding::scenario::run::RunError::Interrupted { .. })
+            )
+        });
+        std::process::exit(if stopped { STOPPED_EXIT } else { 1 });
     }
 }
 

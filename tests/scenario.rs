@@ -394,13 +394,63 @@ fn interrupted_and_resumed_equals_uninterrupted() {
         .arg(&b)
         .output()
         .unwrap();
-    assert!(!out.status.success());
+    assert_eq!(
+        out.status.code(),
+        Some(130),
+        "a stop with a checkpoint exits with 130"
+    );
     assert!(String::from_utf8_lossy(&out.stderr).contains("sanding resume"));
     let partial = read(&b, "series.csv");
     assert_eq!(partial.lines().count(), 3, "two iterations before the stop");
     let out = bin()
         .args(["resume", "--threads", "2"])
         .arg(&b)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // SIGTERM (a scheduler's stop) in the flow stage: the run checkpoints at the end of the
+    // iteration and exits with 130, and the resume finishes like the straight run.
+    let c = tmp("sigterm");
+    let mut child = bin()
+        .args(["run", "--threads", "2"])
+        .arg(tiny())
+        .arg("--out")
+        .arg(&c)
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let first_row = std::time::Instant::now();
+    while std::fs::read_to_string(c.join("series.csv")).map_or(0, |t| t.lines().count()) < 2 {
+        assert!(
+            first_row.elapsed().as_secs() < 300,
+            "the flow never started"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    // While it runs, a second writer is refused, naming the holder.
+    let second = bin().args(["resume"]).arg(&c).output().unwrap();
+    let refusal = String::from_utf8_lossy(&second.stderr);
+    assert!(!second.status.success());
+    assert!(
+        refusal.contains(&format!("another sanding process (pid {})", child.id())),
+        "{refusal}"
+    );
+    let kill = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(130), "{err}");
+    assert!(err.contains("sanding resume") && c.join("checkpoint.bin").exists());
+    let out = bin()
+        .args(["resume", "--threads", "1"])
+        .arg(&c)
         .output()
         .unwrap();
     assert!(
@@ -417,7 +467,12 @@ fn interrupted_and_resumed_equals_uninterrupted() {
         "breakout.csv",
     ] {
         assert!(read(&a, f) == read(&b, f), "{f} differs after resume");
+        assert!(
+            read(&a, f) == read(&c, f),
+            "{f} differs after SIGTERM and resume"
+        );
     }
+    std::fs::remove_dir_all(&c).unwrap();
     let last = std::fs::read_dir(a.join("vtk"))
         .unwrap()
         .map(|e| e.unwrap().file_name().into_string().unwrap())

@@ -12,7 +12,8 @@ use sanding::scenario::Scenario;
 /// Writes into DIR: scenario.toml (resolved, defaults filled in), specimen.log, series.csv,
 /// blocks.csv, rings.csv, breaks.csv, produced.csv, breakout.csv, summary.json, vtk/*.pvd
 /// for ParaView, figures/*.png|svg and checkpoint.bin. Every file is written atomically.
-/// Ctrl-C checkpoints and stops; `sanding resume DIR` continues bit-identically.
+/// Ctrl-C, SIGTERM or SIGHUP in the flow stage checkpoint at the end of the current flow
+/// iteration and stop with exit status 130; `sanding resume DIR` continues bit-identically.
 #[derive(Debug, Args)]
 pub struct RunArgs {
     /// Scenario file (TOML).

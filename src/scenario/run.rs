@@ -71,13 +71,14 @@ pub struct RunOptions {
 static INTERRUPTED: AtomicBool = AtomicBool::new(false);
 static IN_FLOW: AtomicBool = AtomicBool::new(false);
 
-/// Installs the Ctrl-C handler once. In the flow stage the run checkpoints at the end of the
-/// current iteration and stops; before it (specimen preparation, which has no checkpoint)
-/// Ctrl-C stops at once, leaving only files that were completely written.
+/// Installs the handler of Ctrl-C, SIGTERM and SIGHUP (what batch schedulers, `timeout` and
+/// a closed terminal send) once. In the flow stage the run checkpoints at the end of the
+/// current iteration and stops; before it (specimen preparation, which has no checkpoint) it
+/// stops at once, leaving only files that were completely written.
 pub fn install_interrupt_handler() {
     let _ = ctrlc::set_handler(|| {
         if IN_FLOW.load(Ordering::SeqCst) && !INTERRUPTED.swap(true, Ordering::SeqCst) {
-            eprintln!("\ninterrupt: checkpointing at the end of this flow iteration (Ctrl-C again to quit now)");
+            eprintln!("\nstop requested: checkpointing at the end of this flow iteration (again to quit now)");
         } else {
             eprintln!("\ninterrupted");
             std::process::exit(130);
@@ -241,9 +242,43 @@ pub fn run(scn: &Scenario, out: &Path, opts: &RunOptions) -> Result<Summary, Run
     }
     refuse_non_empty(out)?;
     std::fs::create_dir_all(out).map_err(io(out))?;
+    let _lock = lock_folder(out)?;
     let sp = out.join("scenario.toml");
     write_atomic(&sp, scn.to_toml().as_bytes()).map_err(io(&sp))?;
     drive(scn, out, None, opts)
+}
+
+/// Takes the advisory lock of a run folder (`DIR/.lock`, holding the writer's pid) for as
+/// long as the returned file lives, so that a second `run` or `resume` cannot write the
+/// folder at the same time. The OS releases it when the process ends, however it ends.
+fn lock_folder(dir: &Path) -> Result<std::fs::File, RunError> {
+    use std::io::{Read, Write};
+    let path = dir.join(".lock");
+    let mut f = std::fs::OpenOptions::new()
+        .read(true)
+        .write(true)
+        .create(true)
+        .truncate(false)
+        .open(&path)
+        .map_err(io(&path))?;
+    match f.try_lock() {
+        Ok(()) => {}
+        Err(std::fs::TryLockError::WouldBlock) => {
+            let mut pid = String::new();
+            let _ = f.read_to_string(&mut pid);
+            return Err(RunError::Refused(format!(
+                "{} is being written by another sanding process (pid {}); wait for it, or stop \
+                 it (Ctrl-C or SIGTERM checkpoints) and resume",
+                dir.display(),
+                pid.trim()
+            )));
+        }
+        Err(std::fs::TryLockError::Error(e)) => return Err(io(&path)(e)),
+    }
+    f.set_len(0).map_err(io(&path))?;
+    f.write_all(std::process::id().to_string().as_bytes())
+        .map_err(io(&path))?;
+    Ok(f)
 }
 
 fn refuse_non_empty(out: &Path) -> Result<(), RunError> {
@@ -280,6 +315,7 @@ pub fn resume(dir: &Path, opts: &RunOptions) -> Result<Summary, RunError> {
         }
         return last.ok_or_else(|| RunError::Refused("every case of the sweep is finished".into()));
     }
+    let _lock = lock_folder(dir)?;
     let ck = read_checkpoint(dir)?;
     drive(&scn, dir, Some(ck), opts)
 }
