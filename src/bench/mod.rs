@@ -39,7 +39,8 @@ pub enum BenchError {
     /// LIGGGHTS ran but left no timing in its log.
     #[error("LIGGGHTS run failed ({status}): {output}")]
     LiggghtsRun { status: String, output: String },
-    #[error("{}: {source}", .path.display())]
+    /// Reading or writing `path` failed; `source` says why (shown after the path by `{:#}`).
+    #[error("{}", .path.display())]
     Io {
         path: PathBuf,
         #[source]
