@@ -22,7 +22,7 @@
 //! | [`scenario`] | the TOML scenario schema, presets, validation, the run driver, the specimen cache |
 //! | [`output`] | CSV tables, VTK for ParaView, figures, breakout metrics |
 //! | [`reproduce`] | the paper's cases and the report |
-//! | [`bench`] | the stepping benchmark of `sanding bench`: timing, packing files, the LIGGGHTS comparison |
+//! | [`bench`](mod@bench) | the stepping benchmark of `sanding bench`: timing, packing files, the LIGGGHTS comparison |
 //! | [`fsutil`], [`units`] | atomic writes; unit conversions |
 //!
 //! Data flows one way: [`scenario`] → [`specimen`] → [`dem`] ⇄ [`coupling`] ⇄ [`flow`] →
