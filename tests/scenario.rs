@@ -415,7 +415,7 @@ fn interrupted_and_resumed_equals_uninterrupted() {
     // SIGTERM (a scheduler's stop) in the flow stage: the run checkpoints at the end of the
     // iteration and exits with 130, and the resume finishes like the straight run.
     let c = tmp("sigterm");
-    let mut child = bin()
+    let child = bin()
         .args(["run", "--threads", "2"])
         .arg(tiny())
         .arg("--out")
