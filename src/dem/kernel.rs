@@ -329,7 +329,7 @@ struct BondOutLanes {
 }
 
 /// The branch-free lane loop of the parallel bond: [`super::contact::pair_geometry`], then
-/// [`super::bond::Bond::update`] and the moments of `bond_pair` in `sim.rs`, the same
+/// [`super::bond::Bond::update`] and the moments of `bond_pair` in `step.rs`, the same
 /// operations in the same order. Lanes of bonds that are not intact or whose centres
 /// coincide compute garbage that the caller drops (`live` false).
 ///
@@ -452,7 +452,7 @@ fn bond_blocks_impl(p: &Particles, bonds: &mut [Bond], out: &mut [PairOut], dt: 
 
 simd_dispatch! {
     /// Parallel-bond forces and moments of `bonds` (docs/physics.md §2.2–2.3), vectorised across bonds
-    /// and bitwise equal to the scalar `bond_pair` of `sim.rs`: a bond that is not intact, or
+    /// and bitwise equal to the scalar `bond_pair` of `step.rs`: a bond that is not intact, or
     /// whose centres coincide, is left as it is with zero outputs; one that breaks keeps its
     /// last state with its new `state` and zero outputs. Returns how many broke.
     pub fn bond_blocks(p: &Particles, bonds: &mut [Bond], out: &mut [PairOut], dt: f64) -> usize
@@ -579,7 +579,7 @@ mod tests {
     #[test]
     fn bond_lanes_equal_scalar_bitwise() {
         use crate::dem::bond::{Bond, GONE};
-        use crate::dem::sim::bond_pair;
+        use crate::dem::step::bond_pair;
         let mut rng = rand_pcg::Pcg64::seed_from_u64(5);
         let n = 48;
         let mut p = random_balls(&mut rng, n, |_, _| (1e6, 4e5, 0.5));

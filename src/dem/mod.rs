@@ -27,20 +27,27 @@
 
 pub mod bond;
 pub mod contact;
+mod edit;
+mod hash;
+mod integrate;
 pub mod kernel;
 pub mod neighbours;
 pub mod params;
 pub mod particles;
+mod samples;
 mod sim;
 mod state;
+mod step;
 mod timestep;
 pub mod wall;
 
 pub use bond::{Bond, BreakEvent, BreakMode};
 pub use params::{BallMaterial, BondMaterial, DemParams, Stiffness};
 pub use particles::Particles;
-pub use sim::{ContactSample, EquilibriumRatio, Simulation, StageTimes, WallContactSample};
+pub use samples::{ContactSample, EquilibriumRatio, WallContactSample};
+pub use sim::Simulation;
 pub use state::FORMAT_VERSION;
+pub use step::StageTimes;
 pub use wall::{box_walls, Servo, Wall, WallArea, WallShape};
 
 /// Errors of the DEM engine. Each names the offending field or where the run failed.

@@ -1,5 +1,5 @@
 //! Neighbour search: a cell list over the balls' bounding box and a half Verlet list with a
-//! skin (stage 1 of the step, `dem::sim`). The list holds each pair once, oriented so that `a` has the
+//! skin (stage 1 of the step, `dem::step`). The list holds each pair once, oriented so that `a` has the
 //! lower id, sorted by (lower index, higher index). Shear-force history is carried over a
 //! rebuild by merging the old and new lists on that key.
 

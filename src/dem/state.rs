@@ -6,7 +6,8 @@ use std::path::Path;
 
 use crate::fsutil::write_atomic;
 
-use super::sim::{Outputs, Simulation};
+use super::sim::Simulation;
+use super::step::Outputs;
 use super::DemError;
 
 const MAGIC: &[u8; 8] = b"SANDDEM\0";

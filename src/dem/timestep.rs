@@ -1,7 +1,8 @@
 //! Critical time step and density scaling (docs/physics.md §3).
 
 use super::contact::series;
-use super::sim::{contact_point, Outputs, Simulation};
+use super::sim::{contact_point, Simulation};
+use super::step::Outputs;
 use super::DemError;
 
 impl Simulation {

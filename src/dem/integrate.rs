@@ -1,0 +1,296 @@
+//! Stages 5–7 of the step, per ball: the gather of pair, bond and wall forces, body forces
+//! and gravity, local damping (docs/physics.md §1.4) and the centred-difference update
+//! (docs/physics.md §1.5).
+//!
+//! Two schedules compute the same sums in the same order: one fused pass over blocks of
+//! balls (the default, one sweep over the balls' arrays) and three passes with a timer each
+//! ([`super::Simulation::split_stages`]). Both call the same per-ball functions, so they
+//! cannot drift apart.
+
+use glam::DVec3;
+use rayon::prelude::*;
+
+use super::neighbours::{Incidence, PairOut};
+use super::particles::Particles;
+use super::wall::Wall;
+
+/// What the motion stage found: the largest squared displacement since the last rebuild and
+/// the lowest index of an unstable ball.
+pub(crate) struct MotionReport {
+    pub(crate) max_disp2: f64,
+    pub(crate) bad: Option<usize>,
+}
+
+impl MotionReport {
+    fn none() -> Self {
+        MotionReport {
+            max_disp2: 0.0,
+            bad: None,
+        }
+    }
+    /// Largest displacement and lowest unstable index of two blocks (order-free).
+    fn merge(a: Self, b: Self) -> Self {
+        MotionReport {
+            max_disp2: a.max_disp2.max(b.max_disp2),
+            bad: match (a.bad, b.bad) {
+                (Some(x), Some(y)) => Some(x.min(y)),
+                (x, y) => x.or(y),
+            },
+        }
+    }
+}
+
+/// Sum of the pair then bond entries of ball `i`, in partner-id order (deterministic):
+/// (force, moment).
+#[inline(always)]
+fn gather_ball(
+    i: usize,
+    pair_inc: &Incidence,
+    pair_out: &[PairOut],
+    bond_inc: &Incidence,
+    bond_out: &[PairOut],
+) -> (DVec3, DVec3) {
+    let mut fsum = DVec3::ZERO;
+    let mut msum = DVec3::ZERO;
+    for (inc, out) in [(pair_inc, pair_out), (bond_inc, bond_out)] {
+        // Branch-free (the side is unpredictable): `fs + f·(−1)` is `fs − f` exactly.
+        for &e in &inc.entries[inc.start[i] as usize..inc.start[i + 1] as usize] {
+            let o = &out[(e >> 1) as usize];
+            let side = (e & 1) as usize;
+            fsum += o.f * ((2 * side) as f64 - 1.0);
+            msum += o.moment(side);
+        }
+    }
+    (fsum, msum)
+}
+
+/// Stage 6 of one ball: seepage force from outside and gravity on the physical mass.
+#[inline(always)]
+fn body_force(body: DVec3, g: DVec3, true_mass: f64) -> DVec3 {
+    body + g * true_mass
+}
+
+#[inline(always)]
+fn sign(v: DVec3) -> DVec3 {
+    // Branch-free (velocity signs are unpredictable); 1, −1 or 0 as before (0 for NaN).
+    let s = |x: f64| ((x > 0.0) as i32 - (x < 0.0) as i32) as f64;
+    DVec3::new(s(v.x), s(v.y), s(v.z))
+}
+
+/// The constants of stage 7.
+#[derive(Clone, Copy)]
+pub(crate) struct Motion {
+    /// Local damping coefficient α (docs/physics.md §1.4).
+    pub(crate) alpha: f64,
+    pub(crate) dt: f64,
+    /// Speed above which a ball counts as unstable (m/s).
+    pub(crate) max_speed: f64,
+}
+
+impl Motion {
+    /// Stage 7 of ball `i`: local non-viscous damping of the force `f` and moment `m`
+    /// (docs/physics.md §1.4), then the leap-frog update of velocity, spin and position
+    /// (docs/physics.md §1.5). Records in `r` whether the ball went unstable and its
+    /// displacement since `x0`, its position at the last rebuild.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn advance(
+        &self,
+        i: usize,
+        x: &mut DVec3,
+        v: &mut DVec3,
+        w: &mut DVec3,
+        f: DVec3,
+        m: DVec3,
+        mass: f64,
+        inertia: f64,
+        x0: DVec3,
+        r: &mut MotionReport,
+    ) {
+        let (alpha, dt) = (self.alpha, self.dt);
+        let fd = f - f.abs() * sign(*v) * alpha;
+        let md = m - m.abs() * sign(*w) * alpha;
+        *v += fd * (dt / mass);
+        *w += md * (dt / inertia);
+        *x += *v * dt;
+        let s2 = v.length_squared();
+        if s2.is_nan() || s2 > self.max_speed * self.max_speed || !x.is_finite() || !w.is_finite() {
+            r.bad = Some(r.bad.map_or(i, |b| b.min(i)));
+        }
+        r.max_disp2 = r.max_disp2.max((*x - x0).length_squared());
+    }
+}
+
+/// Stage 5 (split): per-ball sums of pair and bond forces, then each wall's force in wall
+/// order.
+pub(crate) fn gather_stage(
+    p: &mut Particles,
+    pair_inc: &Incidence,
+    pair_out: &[PairOut],
+    bond_inc: &Incidence,
+    bond_out: &[PairOut],
+    walls: &[Wall],
+) {
+    p.force
+        .par_iter_mut()
+        .zip(p.moment.par_iter_mut())
+        .enumerate()
+        .with_min_len(1024)
+        .for_each(|(i, (f, m))| {
+            (*f, *m) = gather_ball(i, pair_inc, pair_out, bond_inc, bond_out);
+        });
+    for w in walls {
+        for (&i, &f) in w.candidates.iter().zip(&w.cand_force) {
+            if f != 0.0 {
+                let dir = w.gap(p.pos[i as usize], 0.0).1;
+                p.force[i as usize] += dir * f;
+            }
+        }
+    }
+}
+
+/// Stage 6 (split): body forces and gravity.
+pub(crate) fn body_force_stage(p: &mut Particles, g: DVec3) {
+    p.force
+        .par_iter_mut()
+        .zip(p.body_force.par_iter())
+        .zip(p.true_mass.par_iter())
+        .with_min_len(4096)
+        .for_each(|((f, &b), &m)| *f += body_force(b, g, m));
+}
+
+/// Stage 7 (split): damping and motion of every ball. Tracks the largest displacement since
+/// the last rebuild and the first unstable ball (by index, so the report does not depend on
+/// the thread count).
+pub(crate) fn motion_stage(p: &mut Particles, pos0: &[DVec3], motion: Motion) -> MotionReport {
+    const CHUNK: usize = 4096;
+    p.pos
+        .par_chunks_mut(CHUNK)
+        .zip(p.vel.par_chunks_mut(CHUNK))
+        .zip(p.omega.par_chunks_mut(CHUNK))
+        .zip(p.force.par_chunks(CHUNK))
+        .zip(p.moment.par_chunks(CHUNK))
+        .zip(p.mass.par_chunks(CHUNK))
+        .zip(p.inertia.par_chunks(CHUNK))
+        .zip(pos0.par_chunks(CHUNK))
+        .enumerate()
+        .map(
+            |(c, (((((((xs, vs), ws), fs), ms), mass), inertia), x0s))| {
+                let mut r = MotionReport::none();
+                for k in 0..xs.len() {
+                    motion.advance(
+                        c * CHUNK + k,
+                        &mut xs[k],
+                        &mut vs[k],
+                        &mut ws[k],
+                        fs[k],
+                        ms[k],
+                        mass[k],
+                        inertia[k],
+                        x0s[k],
+                        &mut r,
+                    );
+                }
+                r
+            },
+        )
+        .reduce(MotionReport::none, MotionReport::merge)
+}
+
+/// The read-only inputs of [`gather_motion_stage`].
+pub(crate) struct GatherInputs<'a> {
+    pub(crate) pair_inc: &'a Incidence,
+    pub(crate) pair_out: &'a [PairOut],
+    pub(crate) bond_inc: &'a Incidence,
+    pub(crate) bond_out: &'a [PairOut],
+    pub(crate) walls: &'a [Wall],
+    pub(crate) pos0: &'a [DVec3],
+}
+
+/// Stages 5–7 fused, in one parallel pass over blocks of balls: for each ball the same sums
+/// in the same order as the split stages (pair and bond entries, each wall's force in wall
+/// order, then body force and gravity), stored in `force` and `moment`, then damping and
+/// motion. Reports as [`motion_stage`].
+pub(crate) fn gather_motion_stage(
+    p: &mut Particles,
+    inp: GatherInputs,
+    g: DVec3,
+    motion: Motion,
+) -> MotionReport {
+    const CHUNK: usize = 1024;
+    let Particles {
+        pos,
+        vel,
+        omega,
+        force,
+        moment,
+        body_force: body,
+        mass,
+        inertia,
+        true_mass,
+        ..
+    } = p;
+    let n = pos.len();
+    let (body, mass, inertia, true_mass) = (&body[..], &mass[..], &inertia[..], &true_mass[..]);
+    assert!(
+        vel.len() == n
+            && omega.len() == n
+            && force.len() == n
+            && moment.len() == n
+            && body.len() == n
+            && mass.len() == n
+            && inertia.len() == n
+            && true_mass.len() == n
+            && inp.pos0.len() == n
+            && inp.pair_inc.start.len() == n + 1
+            && inp.bond_inc.start.len() == n + 1
+    );
+    let GatherInputs {
+        pair_inc,
+        pair_out,
+        bond_inc,
+        bond_out,
+        walls,
+        pos0,
+    } = inp;
+    pos.par_chunks_mut(CHUNK)
+        .zip(vel.par_chunks_mut(CHUNK))
+        .zip(omega.par_chunks_mut(CHUNK))
+        .zip(force.par_chunks_mut(CHUNK))
+        .zip(moment.par_chunks_mut(CHUNK))
+        .enumerate()
+        .map(|(c, ((((xs, vs), ws), fs), ms))| {
+            let i0 = c * CHUNK;
+            let len = xs.len();
+            // 5a. pair and bond sums
+            for k in 0..len {
+                (fs[k], ms[k]) = gather_ball(i0 + k, pair_inc, pair_out, bond_inc, bond_out);
+            }
+            // 5b. wall forces, wall after wall (candidates are ascending)
+            for w in walls {
+                let cand = &w.candidates;
+                let lo = cand.partition_point(|&i| (i as usize) < i0);
+                let hi = lo + cand[lo..].partition_point(|&i| (i as usize) < i0 + len);
+                for (&i, &f) in cand[lo..hi].iter().zip(&w.cand_force[lo..hi]) {
+                    if f != 0.0 {
+                        let k = i as usize - i0;
+                        let dir = w.gap(xs[k], 0.0).1;
+                        fs[k] += dir * f;
+                    }
+                }
+            }
+            // 6 and 7. body forces and gravity, damping and motion
+            let mut r = MotionReport::none();
+            for k in 0..len {
+                let i = i0 + k;
+                let f = fs[k] + body_force(body[i], g, true_mass[i]);
+                fs[k] = f;
+                motion.advance(
+                    i, &mut xs[k], &mut vs[k], &mut ws[k], f, ms[k], mass[i], inertia[i], pos0[i],
+                    &mut r,
+                );
+            }
+            r
+        })
+        .reduce(MotionReport::none, MotionReport::merge)
+}

@@ -1,0 +1,182 @@
+//! Measurements of the current state: per-pair and per-wall contact forces, contact and
+//! bond counts per ball, and the equilibrium ratio (docs/physics.md §4.3).
+
+use std::collections::{HashMap, HashSet};
+
+use glam::DVec3;
+use serde::{Deserialize, Serialize};
+
+use super::sim::{contact_point, Simulation};
+
+/// Ratio of unbalanced to contact force (docs/physics.md §4.3).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EquilibriumRatio {
+    /// Mean unbalanced force / mean contact force; the paper's criterion is < 0.01.
+    pub mean: f64,
+    /// Maximum unbalanced force / mean contact force, as PFC also offers.
+    pub max: f64,
+}
+
+/// One ball–ball contact or bond as seen by measurement: total (linear + bond) force.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ContactSample {
+    pub a: u32,
+    pub b: u32,
+    pub point: DVec3,
+    /// Force on ball b; ball a gets the opposite.
+    pub force_on_b: DVec3,
+}
+
+/// One ball–wall contact as seen by measurement.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct WallContactSample {
+    pub ball: u32,
+    pub point: DVec3,
+    pub force_on_ball: DVec3,
+}
+
+impl Simulation {
+    /// Number of active contacts (touching pairs, intact bonds of non-touching pairs and
+    /// wall contacts) of each ball, from the current positions.
+    pub fn contact_numbers(&self) -> Vec<u32> {
+        let p = &self.particles;
+        let mut c = vec![0u32; p.len()];
+        let mut touching = HashSet::new();
+        for q in &self.pairs {
+            let (a, b) = (q.a as usize, q.b as usize);
+            if (p.pos[b] - p.pos[a]).length() < p.radius[a] + p.radius[b] {
+                c[a] += 1;
+                c[b] += 1;
+                touching.insert((q.a, q.b));
+            }
+        }
+        for bd in self.bonds.iter().filter(|b| b.is_intact()) {
+            if !touching.contains(&(bd.a, bd.b)) {
+                c[bd.a as usize] += 1;
+                c[bd.b as usize] += 1;
+            }
+        }
+        for w in &self.walls {
+            for &i in &w.candidates {
+                if w.gap(p.pos[i as usize], p.radius[i as usize]).0 < 0.0 {
+                    c[i as usize] += 1;
+                }
+            }
+        }
+        c
+    }
+
+    /// Mean and maximum unbalanced force over the mean contact force (docs/physics.md §4.3), from the
+    /// last step's forces.
+    pub fn equilibrium_ratio(&self) -> EquilibriumRatio {
+        let p = &self.particles;
+        let n = p.len().max(1) as f64;
+        let (mut sum_u, mut max_u) = (0.0, 0.0f64);
+        for f in &p.force {
+            let l = f.length();
+            sum_u += l;
+            max_u = max_u.max(l);
+        }
+        let (mut sum_c, mut nc) = (0.0, 0usize);
+        for o in self.scratch.pair_out.iter().chain(&self.scratch.bond_out) {
+            let l = o.f.length();
+            if l > 0.0 {
+                sum_c += l;
+                nc += 1;
+            }
+        }
+        for w in &self.walls {
+            for &f in &w.cand_force {
+                if f > 0.0 {
+                    sum_c += f;
+                    nc += 1;
+                }
+            }
+        }
+        if nc == 0 || sum_c == 0.0 {
+            return EquilibriumRatio {
+                mean: if sum_u == 0.0 { 0.0 } else { f64::INFINITY },
+                max: if max_u == 0.0 { 0.0 } else { f64::INFINITY },
+            };
+        }
+        let mean_c = sum_c / nc as f64;
+        EquilibriumRatio {
+            mean: sum_u / n / mean_c,
+            max: max_u / mean_c,
+        }
+    }
+
+    /// Ball–ball contacts and bonds with their total force from the last step: one sample
+    /// per touching or bonded pair (linear and bond forces of the same pair added).
+    pub fn contact_samples(&self) -> Vec<ContactSample> {
+        let p = &self.particles;
+        let mut bond_of = HashMap::new();
+        for (k, b) in self.bonds.iter().enumerate() {
+            if b.is_intact() {
+                bond_of.insert((b.a, b.b), k);
+            }
+        }
+        let mut out = Vec::new();
+        let mut used = vec![false; self.bonds.len()];
+        for (q, o) in self.pairs.iter().zip(&self.scratch.pair_out) {
+            let bk = bond_of.get(&(q.a, q.b)).copied();
+            let touching = o.f != DVec3::ZERO
+                || (p.pos[q.b as usize] - p.pos[q.a as usize]).length()
+                    < p.radius[q.a as usize] + p.radius[q.b as usize];
+            if !touching && bk.is_none() {
+                continue;
+            }
+            let mut f = o.f;
+            if let Some(k) = bk {
+                f += self.scratch.bond_out.get(k).map_or(DVec3::ZERO, |b| b.f);
+                used[k] = true;
+            }
+            out.push(ContactSample {
+                a: q.a,
+                b: q.b,
+                point: contact_point(p, q.a as usize, q.b as usize),
+                force_on_b: f,
+            });
+        }
+        for (k, b) in self.bonds.iter().enumerate() {
+            if b.is_intact() && !used[k] {
+                out.push(ContactSample {
+                    a: b.a,
+                    b: b.b,
+                    point: contact_point(p, b.a as usize, b.b as usize),
+                    force_on_b: self.scratch.bond_out.get(k).map_or(DVec3::ZERO, |o| o.f),
+                });
+            }
+        }
+        out
+    }
+
+    /// Ball–wall contacts with their force from the last step.
+    pub fn wall_contact_samples(&self) -> Vec<WallContactSample> {
+        let p = &self.particles;
+        let mut out = Vec::new();
+        for w in &self.walls {
+            for (&i, &f) in w.candidates.iter().zip(&w.cand_force) {
+                if f > 0.0 {
+                    let (gap, dir) = w.gap(p.pos[i as usize], p.radius[i as usize]);
+                    out.push(WallContactSample {
+                        ball: i,
+                        point: p.pos[i as usize] - dir * (p.radius[i as usize] + 0.5 * gap),
+                        force_on_ball: dir * f,
+                    });
+                }
+            }
+        }
+        out
+    }
+
+    /// Number of intact bonds of each ball.
+    pub fn bond_counts(&self) -> Vec<u32> {
+        let mut c = vec![0u32; self.particles.len()];
+        for b in self.bonds.iter().filter(|b| b.is_intact()) {
+            c[b.a as usize] += 1;
+            c[b.b as usize] += 1;
+        }
+        c
+    }
+}
