@@ -41,7 +41,7 @@ fn main() {
             "t={:.1} porosity {:.4} broken {:?}",
             t.elapsed().as_secs_f64(),
             s.porosity(),
-            s.sim.broken
+            s.sim.broken()
         );
     }
 }

@@ -248,8 +248,8 @@ pub fn run_case(
     if bonded {
         sim.bond_random_contacts(0.3, (1e-3, 1.0), 1e-9, &BondMaterial::default())?;
         let crit = sim.critical_timestep() * sim.params.timestep_safety;
-        if crit < sim.dt {
-            sim.dt = crit;
+        if crit < sim.dt() {
+            sim.set_timestep(crit)?;
         }
     }
     sim.run(warmup)?;
@@ -275,7 +275,7 @@ pub fn run_case(
         bonds_start,
         bonds: sim.intact_bond_count(),
         steps,
-        dt: sim.dt,
+        dt: sim.dt(),
         seconds_per_step: wall / steps.max(1) as f64,
         particle_steps_per_s: n as f64 * steps as f64 / wall,
         stage_seconds: sim

@@ -136,14 +136,14 @@ fn golden_snapshot(sim: &Simulation) -> serde_json::Value {
         })
         .collect();
     let bonds: Vec<_> = sim
-        .bonds
+        .bonds()
         .iter()
         .map(|b| {
             serde_json::json!({"a": p.id[b.a as usize], "b": p.id[b.b as usize], "state": b.state,
                 "fn": b.fn_, "fs": v3(b.fs), "mt": v3(b.mt), "mb": v3(b.mb)})
         })
         .collect();
-    serde_json::json!({"steps": sim.step, "balls": balls, "bonds": bonds})
+    serde_json::json!({"steps": sim.steps(), "balls": balls, "bonds": bonds})
 }
 
 fn close(a: &serde_json::Value, b: &serde_json::Value, scale: f64, path: &str) {
@@ -237,10 +237,7 @@ fn deterministic_across_threads_and_resume() {
         scripted(&mut s, 0, n);
         s
     });
-    assert!(
-        one.broken[0] + one.broken[1] > 0,
-        "the script should break bonds"
-    );
+    assert!(one.broken().by_load() > 0, "the script should break bonds");
     assert_eq!(one.state_hash(), two.state_hash());
     assert!(one.to_bytes() == two.to_bytes(), "1 and 2 threads differ");
 
@@ -311,7 +308,7 @@ fn fused_and_split_stages_are_bit_identical() {
     };
     let (fused, split) = (run(false), run(true));
     assert!(
-        fused.broken[0] + fused.broken[1] > 0,
+        fused.broken().by_load() > 0,
         "the script should break bonds"
     );
     assert!(

@@ -48,10 +48,10 @@ fn head_on_collision_duration_restitution_energy() {
         sim.step().unwrap();
         let touching = sim.contact_count() > 0;
         if touching && t_start.is_none() {
-            t_start = Some(sim.time - dt);
+            t_start = Some(sim.time() - dt);
         }
         if !touching && t_start.is_some() {
-            t_end = Some(sim.time - dt);
+            t_end = Some(sim.time() - dt);
             break;
         }
     }
@@ -127,7 +127,7 @@ fn ball_between_walls_period_and_stability() {
         let v = sim.particles.vel[0].x;
         if prev < 0.0 && v >= 0.0 {
             // Linear interpolation of the crossing time.
-            crossings.push(sim.time - dt * v / (v - prev));
+            crossings.push(sim.time() - dt * v / (v - prev));
         }
         prev = v;
     }
@@ -250,7 +250,7 @@ fn drive_until_break(
         p.vel[1] = vb;
         p.omega[0] = wa;
         p.omega[1] = wb;
-        let t = sim.time;
+        let t = sim.time();
         sim.step().unwrap();
         if !sim.breaks.is_empty() {
             return t;
@@ -279,7 +279,7 @@ fn bond_pure_tension_breaks_at_critical_opening() {
     let area = PI * r * r;
     let kn = bm.modulus / (2.0 * r);
     let fn_expected = -kn * area * opening;
-    let b = sim.bonds[0];
+    let b = sim.bonds()[0];
     assert!(
         ((b.fn_ - fn_expected) / fn_expected).abs() < 1e-9,
         "{} vs {fn_expected}",
@@ -300,7 +300,7 @@ fn bond_pure_tension_breaks_at_critical_opening() {
         "opening {opening_at_break} vs {expected}"
     );
     assert_eq!(sim.breaks[0].mode, BreakMode::Tension);
-    assert_eq!(sim.broken, [1, 0, 0]);
+    assert_eq!(<[u64; 3]>::from(sim.broken()), [1, 0, 0]);
     // The balls separate: no force acts any more.
     sim.particles.vel[0] = DVec3::ZERO;
     sim.particles.vel[1] = DVec3::ZERO;
@@ -353,7 +353,7 @@ fn bond_pure_twist_breaks_at_critical_rotation() {
     let ks = bm.stiffness_ratio * bm.modulus / (2.0 * r);
     let polar = 0.5 * PI * rbar.powi(4);
     let theta = 2.0 * w * dt * 1000.0;
-    let mt = sim.bonds[0].mt;
+    let mt = sim.bonds()[0].mt;
     assert!(((mt.x + ks * polar * theta) / (ks * polar * theta)).abs() < 1e-9);
     assert!(mt.y == 0.0 && mt.z == 0.0);
     let t_break = drive_until_break(&mut sim, DVec3::ZERO, DVec3::ZERO, wa, wb, 2_000_000);
@@ -364,7 +364,7 @@ fn bond_pure_twist_breaks_at_critical_rotation() {
         "{theta} vs {expected}"
     );
     assert_eq!(sim.breaks[0].mode, BreakMode::Shear);
-    assert_eq!(sim.broken, [0, 1, 0]);
+    assert_eq!(<[u64; 3]>::from(sim.broken()), [0, 1, 0]);
 }
 
 /// Hand-computed three-ball bonded case: a chain A–B–C along x with B pulled in +y. Each
@@ -424,7 +424,7 @@ fn deleting_bonded_ball_logs_removal_and_keeps_other_history() {
     for _ in 0..10 {
         sim.step().unwrap();
     }
-    let bond23 = sim.bonds[2];
+    let bond23 = sim.bonds()[2];
     let removed = sim.delete_balls(&[false, true, false, false]).unwrap();
     assert!((removed - mass(r, m.density)).abs() < 1e-18);
     let removal: Vec<_> = sim
@@ -433,9 +433,9 @@ fn deleting_bonded_ball_logs_removal_and_keeps_other_history() {
         .filter(|b| b.mode == BreakMode::Removal)
         .collect();
     assert_eq!(removal.len(), 2);
-    assert_eq!(sim.broken, [0, 0, 2]);
-    assert_eq!(sim.bonds.len(), 1);
-    let kept = sim.bonds[0];
+    assert_eq!(<[u64; 3]>::from(sim.broken()), [0, 0, 2]);
+    assert_eq!(sim.bonds().len(), 1);
+    let kept = sim.bonds()[0];
     assert_eq!(
         (kept.fn_, kept.fs, kept.mt, kept.mb),
         (bond23.fn_, bond23.fs, bond23.mt, bond23.mb)

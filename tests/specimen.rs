@@ -64,7 +64,7 @@ fn compaction_and_bonding() {
     let k = bond(&mut s, &BondingParams::default()).unwrap();
     // The log counts the balls without a bond, as a degree count of the bonds gives.
     let mut degree = vec![0; s.sim.particles.len()];
-    for b in &s.sim.bonds {
+    for b in s.sim.bonds() {
         degree[b.a as usize] += 1;
         degree[b.b as usize] += 1;
     }
@@ -86,7 +86,7 @@ fn compaction_and_bonding() {
     let p = &s.sim.particles;
     let lambdas: Vec<f64> = s
         .sim
-        .bonds
+        .bonds()
         .iter()
         .map(|b| b.radius / p.radius[b.a as usize].min(p.radius[b.b as usize]))
         .collect();

@@ -315,11 +315,11 @@ impl Coupled {
             n_ref: Vec::new(),
             iteration: 0,
             load_step: 0,
-            load_step_start: spec.sim.time,
+            load_step_start: spec.sim.time(),
             load_step_iterations: 0,
             schedule,
             flow_on: false,
-            flow_start_time: spec.sim.time,
+            flow_start_time: spec.sim.time(),
             produced: Vec::new(),
             produced_mass: 0.0,
             preflow: PreflowCounts::default(),
@@ -479,7 +479,7 @@ impl Coupled {
                 .copied()
                 .unwrap_or([f64::NAN; 3]);
             self.state.produced.push(ProducedGrain {
-                time: sim.time,
+                time: sim.time(),
                 id,
                 radius: p.radius[i],
                 mass: p.true_mass[i],
@@ -522,7 +522,7 @@ impl Coupled {
         lap(&mut self.times.update_blocks);
         // Time step recomputed each iteration and held constant within it (docs/physics.md §3).
         self.spec.sim.update_timestep();
-        let dt = self.spec.sim.dt;
+        let dt = self.spec.sim.dt();
         let n = prm.dem_steps_per_iteration;
         let dt_f = n as f64 * dt;
 
@@ -591,16 +591,16 @@ impl Coupled {
         let produced_count = self.state.produced.iter().filter(|g| !g.preflow).count() as u64;
         let dmass = self.state.produced_mass - mass0;
         let rec = IterationRecord {
-            time_s: sim.time,
-            step: sim.step,
+            time_s: sim.time(),
+            step: sim.steps(),
             iteration: self.state.iteration,
             load_step: self.state.load_step,
             produced_mass_g: self.state.produced_mass * 1e3,
             produced_count,
             sanding_rate_g_s: dmass * 1e3 / dt_f,
             flow_rate_cm3_s: q.inner / crate::units::CM3_PER_S,
-            bonds_broken_tension: sim.broken[0] - self.state.preflow.bonds_tension,
-            bonds_broken_shear: sim.broken[1] - self.state.preflow.bonds_shear,
+            bonds_broken_tension: sim.broken().tension - self.state.preflow.bonds_tension,
+            bonds_broken_shear: sim.broken().shear - self.state.preflow.bonds_shear,
             sigma_mpa: wall_stresses(&self.spec),
             p0_mpa: self.field.p_outer / crate::units::MPA,
             mean_porosity: self.grid.porosity.iter().sum::<f64>() / nb as f64,
@@ -621,13 +621,13 @@ impl Coupled {
             self.state.steady_count = 0;
         }
         let step = self.state.schedule[self.state.load_step];
-        let elapsed = self.spec.sim.time - self.state.load_step_start;
+        let elapsed = self.spec.sim.time() - self.state.load_step_start;
         let steady = self.state.steady_count >= prm.steady.iterations
             && self.state.load_step_iterations >= step.min_iterations;
         if steady || elapsed >= step.max_time - 0.5 * dt_f {
             if self.state.load_step + 1 < self.state.schedule.len() {
                 self.state.load_step += 1;
-                self.state.load_step_start = self.spec.sim.time;
+                self.state.load_step_start = self.spec.sim.time();
                 self.state.load_step_iterations = 0;
                 self.state.steady_count = 0;
                 self.apply_load_step();
@@ -696,10 +696,10 @@ impl Coupled {
         self.state.blocks = blocks;
         self.state.n_ref = self.counts();
         self.state.flow_on = true;
-        self.state.flow_start_time = self.spec.sim.time;
-        self.state.load_step_start = self.spec.sim.time;
-        self.state.preflow.bonds_tension = self.spec.sim.broken[0];
-        self.state.preflow.bonds_shear = self.spec.sim.broken[1];
+        self.state.flow_start_time = self.spec.sim.time();
+        self.state.load_step_start = self.spec.sim.time();
+        self.state.preflow.bonds_tension = self.spec.sim.broken().tension;
+        self.state.preflow.bonds_shear = self.spec.sim.broken().shear;
         Ok(())
     }
 

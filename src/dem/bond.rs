@@ -25,6 +25,48 @@ impl BreakMode {
     }
 }
 
+/// Bonds broken so far, by how they ended.
+///
+/// Saved as the array `[tension, shear, removal]`, so state files keep their bytes.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(from = "[u64; 3]", into = "[u64; 3]")]
+pub struct BrokenCounts {
+    pub tension: u64,
+    pub shear: u64,
+    pub removal: u64,
+}
+
+impl BrokenCounts {
+    /// Counts one bond that ended in `mode`.
+    pub(crate) fn count(&mut self, mode: BreakMode) {
+        match mode {
+            BreakMode::Tension => self.tension += 1,
+            BreakMode::Shear => self.shear += 1,
+            BreakMode::Removal => self.removal += 1,
+        }
+    }
+    /// Bonds broken in tension or shear (not by removal).
+    pub fn by_load(&self) -> u64 {
+        self.tension + self.shear
+    }
+}
+
+impl From<[u64; 3]> for BrokenCounts {
+    fn from([tension, shear, removal]: [u64; 3]) -> Self {
+        BrokenCounts {
+            tension,
+            shear,
+            removal,
+        }
+    }
+}
+
+impl From<BrokenCounts> for [u64; 3] {
+    fn from(c: BrokenCounts) -> Self {
+        [c.tension, c.shear, c.removal]
+    }
+}
+
 /// Bond state value: intact.
 pub const INTACT: u8 = 0;
 /// Bond state value: broke in tension this step.

@@ -161,7 +161,7 @@ impl Simulation {
                     id_b: parts.id[bd.b as usize],
                     mode: BreakMode::Removal,
                 });
-                self.broken[2] += 1;
+                self.broken.count(BreakMode::Removal);
             }
         }
         self.bonds

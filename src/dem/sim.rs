@@ -7,7 +7,7 @@ use rand::SeedableRng;
 use rand_pcg::Pcg64;
 use serde::{Deserialize, Serialize};
 
-use super::bond::{Bond, BreakEvent};
+use super::bond::{Bond, BreakEvent, BrokenCounts};
 use super::neighbours::{spatial_order, Incidence, NeighbourScratch, Pair, PairOut};
 use super::params::{positive, BallMaterial, DemParams};
 use super::particles::Particles;
@@ -34,18 +34,18 @@ pub(crate) struct Scratch {
 pub struct Simulation {
     pub particles: Particles,
     pub walls: Vec<Wall>,
-    pub bonds: Vec<Bond>,
+    /// Added only through `install_bond`, which marks the per-bond buffers for rebuilding.
+    pub(super) bonds: Vec<Bond>,
     pub params: DemParams,
-    /// Time step (s), kept constant until changed by the caller.
-    pub dt: f64,
-    /// Simulated time (s).
-    pub time: f64,
-    /// Steps taken.
-    pub step: u64,
+    /// Time step (s); set only through methods, which check it against the critical step.
+    pub(super) dt: f64,
+    /// Simulated time (s) and steps taken, advanced together by `step()` only.
+    pub(super) time: f64,
+    pub(super) step: u64,
     /// Every bond that ended, in order. The caller may drain it.
     pub breaks: Vec<BreakEvent>,
-    /// Bonds broken so far in tension, shear and by removal.
-    pub broken: [u64; 3],
+    /// Bonds broken so far, counted with each entry of `breaks` (which may be drained).
+    pub(super) broken: BrokenCounts,
     pub(crate) pairs: Vec<Pair>,
     pub(crate) pos_at_rebuild: Vec<DVec3>,
     pub(crate) needs_rebuild: bool,
@@ -77,7 +77,7 @@ impl Simulation {
             time: 0.0,
             step: 0,
             breaks: Vec::new(),
-            broken: [0; 3],
+            broken: BrokenCounts::default(),
             pairs: Vec::new(),
             pos_at_rebuild: Vec::new(),
             needs_rebuild: true,
@@ -174,6 +174,34 @@ impl Simulation {
         self.ensure_lists(Outputs::Zero);
         self.dt = self.params.timestep_safety * self.critical_timestep();
         self.dt
+    }
+
+    /// Time step (s), kept constant until changed (`set_timestep`, `update_timestep`,
+    /// `scale_density`).
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+
+    /// Simulated time (s).
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+
+    /// Steps taken.
+    pub fn steps(&self) -> u64 {
+        self.step
+    }
+
+    /// Bonds broken so far in tension, shear and by removal.
+    pub fn broken(&self) -> BrokenCounts {
+        self.broken
+    }
+
+    /// All bonds, intact or broken this step (indices into `particles`). Bonds are added
+    /// through `install_bond` and `bond_random_contacts`, which keep the per-bond buffers in
+    /// step.
+    pub fn bonds(&self) -> &[Bond] {
+        &self.bonds
     }
 
     /// Number of ball–ball pairs in contact (U ≥ 0) in the last step.

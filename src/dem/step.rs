@@ -334,7 +334,7 @@ impl Simulation {
                 id_b: parts.id[b],
                 mode,
             });
-            self.broken[if mode == BreakMode::Tension { 0 } else { 1 }] += 1;
+            self.broken.count(mode);
             bd.state = GONE;
         }
     }

@@ -658,7 +658,7 @@ pub fn compression_test_on(prep: &Prepared, p: &TestParams) -> Result<TestResult
 
     // Axial loading, strain controlled.
     scale_density(&mut spec, p.scaled_dt)?;
-    let dt = spec.sim.dt;
+    let dt = spec.sim.dt();
     let h0 = plane_gap(&spec.sim.walls[1], &spec.sim.walls[2]);
     let r0 = if confined {
         cylinder_radius(&spec)
@@ -671,7 +671,7 @@ pub fn compression_test_on(prep: &Prepared, p: &TestParams) -> Result<TestResult
         w.servo = None;
         w.velocity = speed;
     }
-    let broken_before = spec.sim.broken[0] + spec.sim.broken[1];
+    let broken_before = spec.sim.broken().by_load();
     let pos0 = spec.sim.particles.pos.clone();
     let core = core_balls(&spec, &pos0, r0, sp.r_max);
     let per_sample = ((p.sample_strain / (p.strain_rate * dt)).round() as u64).max(1);
@@ -856,8 +856,8 @@ fn sample(
         volumetric_strain: ea + 2.0 * er,
         axial_stress,
         lateral_stress,
-        broken_tension: spec.sim.broken[0],
-        broken_shear: spec.sim.broken[1],
+        broken_tension: spec.sim.broken().tension,
+        broken_shear: spec.sim.broken().shear,
         unbalanced_ratio: 0.0,
     }
 }

@@ -405,12 +405,12 @@ fn drive(
     let mut last_ring = None;
     while !c.finished() {
         let tick = Instant::now();
-        let steps0 = c.spec.sim.step;
+        let steps0 = c.spec.sim.steps();
         c.iterate()?;
         let rec = *c.state.records.last().unwrap();
-        let sps = (c.spec.sim.step - steps0) as f64 / tick.elapsed().as_secs_f64();
+        let sps = (c.spec.sim.steps() - steps0) as f64 / tick.elapsed().as_secs_f64();
         extra.flow_wall_time += tick.elapsed().as_secs_f64();
-        extra.flow_steps += c.spec.sim.step - steps0;
+        extra.flow_steps += c.spec.sim.steps() - steps0;
         last_ring = rings(&c.spec, scn, Some(&c), &mut extra);
         block_lines(&c, &mut extra);
         breakout_line(&c, scn, last_ring.as_ref(), &mut extra);
@@ -690,7 +690,7 @@ fn rings(
         &spec.sim.contact_samples(),
         &spec.sim.wall_contact_samples(),
     );
-    let t = spec.sim.time;
+    let t = spec.sim.time();
     let mut prof = RingProfile {
         time_s: t,
         ..Default::default()
@@ -731,7 +731,7 @@ fn rings(
 
 fn block_lines(c: &Coupled, extra: &mut RunExtra) {
     let g = &c.grid;
-    let t = c.spec.sim.time;
+    let t = c.spec.sim.time();
     let counts = count_per_block(c);
     for (b, count) in counts.iter().enumerate() {
         let [i, j, k] = g.block_ijk(b);
@@ -835,7 +835,7 @@ fn breakout_metrics(
 
 fn breakout_line(c: &Coupled, scn: &Scenario, ring: Option<&RingProfile>, extra: &mut RunExtra) {
     let m = breakout_metrics(&c.spec, scn, Some(c), ring);
-    let row = BreakoutRow::new(c.spec.sim.time, c.state.load_step as u32, &m);
+    let row = BreakoutRow::new(c.spec.sim.time(), c.state.load_step as u32, &m);
     let o = |v: Option<f64>| v.map(fmt).unwrap_or_default();
     extra.breakout_lines.push(format!(
         "{},{},{},{}",
@@ -875,14 +875,14 @@ fn balls_frame(spec: &Specimen) -> BallsFrame {
 
 fn write_vtk(vtk: &mut VtkSeries, c: &Coupled, extra: &mut RunExtra) -> Result<(), RunError> {
     let f = extra.vtk_frames;
-    let t = c.spec.sim.time;
+    let t = c.spec.sim.time();
     let balls = balls_frame(&c.spec);
     vtk.write_balls(f, t, &balls)?;
     let bonds = BondsFrame {
         pairs: c
             .spec
             .sim
-            .bonds
+            .bonds()
             .iter()
             .filter(|b| b.is_intact())
             .map(|b| [b.a, b.b])
@@ -913,7 +913,7 @@ fn summary(
             c.state.preflow.bonds_tension,
             c.state.preflow.bonds_shear,
         ),
-        None => (0.0, 0.0, 0, sim.broken[0], sim.broken[1]),
+        None => (0.0, 0.0, 0, sim.broken().tension, sim.broken().shear),
     };
     let stages = c.map(|c| {
         let mut m = match serde_json::to_value(c.times) {
@@ -937,13 +937,13 @@ fn summary(
         produced_mass_preflow_g: pre * 1e3,
         remaining_mass_g: spec.remaining_mass() * 1e3,
         produced_count: count,
-        bonds_broken_tension: sim.broken[0] - pre_t,
-        bonds_broken_shear: sim.broken[1] - pre_s,
+        bonds_broken_tension: sim.broken().tension - pre_t,
+        bonds_broken_shear: sim.broken().shear - pre_s,
         bonds_broken_tension_preflow: pre_t,
         bonds_broken_shear_preflow: pre_s,
         flow_iterations: c.map_or(0, |c| c.state.iteration),
-        simulated_time_s: sim.time,
-        dt_s: sim.dt,
+        simulated_time_s: sim.time(),
+        dt_s: sim.dt(),
         damping: sim.params.local_damping,
         wall_time_s: wall,
         balls: sim.particles.len(),

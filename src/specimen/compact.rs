@@ -77,7 +77,7 @@ pub fn cycle_to_equilibrium(
                 .iter()
                 .map(|w| format!("{:.3}", w.stress / 1e6))
                 .collect();
-            eprintln!("  step {steps}: ratio {ratio:.4}, stress error {stress_error:.4}, walls [{}] MPa, dt {:.2e}", st.join(" "), sim.dt);
+            eprintln!("  step {steps}: ratio {ratio:.4}, stress error {stress_error:.4}, walls [{}] MPa, dt {:.2e}", st.join(" "), sim.dt());
         }
         if reached || steps >= crit.max_steps {
             return Ok(EquilibriumOutcome {

@@ -66,7 +66,7 @@ pub fn drill(spec: &mut Specimen, p: &DrillParams) -> Result<DrillReport, DemErr
         });
     }
     let t0 = Instant::now();
-    spec.drill_time.get_or_insert(spec.sim.time);
+    spec.drill_time.get_or_insert(spec.sim.time());
     let axis = spec.axis;
     let inside = |sim: &crate::dem::Simulation| -> Vec<bool> {
         sim.particles
@@ -96,11 +96,11 @@ pub fn drill(spec: &mut Specimen, p: &DrillParams) -> Result<DrillReport, DemErr
             ),
         );
     }
-    let before = spec.sim.broken[2];
+    let before = spec.sim.broken().removal;
     let mark = inside(&spec.sim);
     let removed = mark.iter().filter(|&&m| m).count();
     let mass = spec.sim.delete_balls(&mark)?;
-    let removal_bonds = (spec.sim.broken[2] - before) as usize;
+    let removal_bonds = (spec.sim.broken().removal - before) as usize;
     debug_assert!(spec
         .sim
         .breaks

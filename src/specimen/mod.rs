@@ -233,7 +233,7 @@ impl Specimen {
     pub fn unbonded(&self, within: f64) -> (usize, usize) {
         let p = &self.sim.particles;
         let mut bonded = vec![false; p.len()];
-        for b in self.sim.bonds.iter().filter(|b| b.is_intact()) {
+        for b in self.sim.bonds().iter().filter(|b| b.is_intact()) {
             bonded[b.a as usize] = true;
             bonded[b.b as usize] = true;
         }
