@@ -64,7 +64,7 @@ fn compaction_and_bonding() {
     let k = bond(&mut s, &BondingParams::default()).unwrap();
     // The log counts the balls without a bond, as a degree count of the bonds gives.
     let mut degree = vec![0; s.sim.particles.len()];
-    for b in &s.sim.bonds {
+    for b in s.sim.bonds() {
         degree[b.a as usize] += 1;
         degree[b.b as usize] += 1;
     }
@@ -86,7 +86,7 @@ fn compaction_and_bonding() {
     let p = &s.sim.particles;
     let lambdas: Vec<f64> = s
         .sim
-        .bonds
+        .bonds()
         .iter()
         .map(|b| b.radius / p.radius[b.a as usize].min(p.radius[b.b as usize]))
         .collect();
@@ -284,7 +284,8 @@ fn drilled_elastic_rock_follows_lame() {
     let before: Vec<_> = radii.iter().map(|&r| ring_spheres(&s, r, rm)).collect();
     drill(&mut s, &d).unwrap();
     // Elastic throughout: no bond broke in tension or shear, only the hole's were removed.
-    assert_eq!(s.sim.broken[..2], [0, 0], "{:?}", s.sim.broken);
+    let broken = s.sim.broken();
+    assert_eq!((broken.tension, broken.shear), (0, 0), "{broken:?}");
 
     // The change drilling makes on each sphere, against Lamé's. Each sphere's own stress
     // before drilling stands for its far field, so the fabric's share of its stress, which

@@ -12,8 +12,8 @@
 //! What makes the step fast, without changing what it computes:
 //! - **Vectorised contact kernel** ([`kernel`]): the linear contact law runs on blocks of
 //!   8 pairs in vector registers (AVX-512 or AVX2, picked at run time), reading the balls'
-//!   data with gathers. The lanes do the scalar path's operations in the same order, so the
-//!   results are bitwise those of the scalar code (unit test, golden file unchanged).
+//!   data with gathers. Each lane calls the law's one scalar function, written branch-free,
+//!   so the results are bitwise those of the scalar path (unit test, golden file).
 //! - **Half Verlet list with stored per-pair forces**, summed per ball in partner-id order
 //!   (deterministic, layout-independent); the gather and the damping are branch-free, since
 //!   the side of a pair and the sign of a velocity are unpredictable.
@@ -27,20 +27,27 @@
 
 pub mod bond;
 pub mod contact;
+mod edit;
+mod hash;
+mod integrate;
 pub mod kernel;
 pub mod neighbours;
 pub mod params;
 pub mod particles;
+mod samples;
 mod sim;
 mod state;
+mod step;
 mod timestep;
 pub mod wall;
 
-pub use bond::{Bond, BreakEvent, BreakMode};
+pub use bond::{Bond, BreakEvent, BreakMode, BrokenCounts};
 pub use params::{BallMaterial, BondMaterial, DemParams, Stiffness};
 pub use particles::Particles;
-pub use sim::{ContactSample, EquilibriumRatio, Simulation, StageTimes, WallContactSample};
+pub use samples::{ContactSample, EquilibriumRatio, WallContactSample};
+pub use sim::Simulation;
 pub use state::FORMAT_VERSION;
+pub use step::StageTimes;
 pub use wall::{box_walls, Servo, Wall, WallArea, WallShape};
 
 /// Errors of the DEM engine. Each names the offending field or where the run failed.
