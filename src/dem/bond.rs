@@ -120,63 +120,48 @@ impl Bond {
     pub fn is_intact(&self) -> bool {
         self.state == INTACT
     }
-}
 
-/// One step of a bond's law: its new stored force and moment, its state, and what it
-/// exerts on ball B.
-#[derive(Clone, Copy, Debug)]
-pub struct BondStep {
-    pub fn_: f64,
-    pub fs: DVec3,
-    pub mt: DVec3,
-    pub mb: DVec3,
-    /// [`INTACT`], [`BROKE_TENSION`] or [`BROKE_SHEAR`].
-    pub state: u8,
-    /// Force on B, `F̄n n + F̄s` (the caller drops it once the bond broke).
-    pub force: DVec3,
-    /// Bond moment on B, `M̄t + M̄b`.
-    pub moment: DVec3,
-}
+    /// Maximum tensile and shear stress at the periphery (docs/physics.md §2.3).
+    pub fn peak_stresses(&self) -> (f64, f64) {
+        let (a, i, j) = (self.area(), self.inertia(), self.polar());
+        let sigma = -self.fn_ / a + self.mb.length() * self.radius / i;
+        let tau = self.fs.length() / a + self.mt.length() * self.radius / j;
+        (sigma, tau)
+    }
 
-/// The parallel-bond law of an intact bond `b` over one step: the incremental update
-/// (docs/physics.md §2.2), then the peak stresses at the periphery and the strength check
-/// (docs/physics.md §2.3).
-///
-/// The one source of this law: the scalar reference and every lane of
-/// [`super::kernel::bond_blocks`] call it. Branch-free, so that the lanes vectorise.
-#[inline(always)]
-pub fn parallel_bond(b: &Bond, g: &PairGeometry, dt: f64) -> BondStep {
-    let pi = std::f64::consts::PI;
-    let r2 = b.radius * b.radius;
-    let area = pi * r2;
-    let inertia = 0.25 * pi * r2 * r2;
-    let polar = 2.0 * inertia;
-    let dtheta = g.dw * dt;
-    let twist = g.n.dot(dtheta);
-    let bend = dtheta - g.n * twist;
+    /// Incremental update over one step (docs/physics.md §2.2), then the strength check (docs/physics.md §2.3).
+    /// Returns the force on B and the bond moment on B; both are zero once the bond breaks,
+    /// in which case `state` becomes [`BROKE_TENSION`] or [`BROKE_SHEAR`].
+    ///
+    /// The time step runs the vectorised copy of this law, `kernel::bond_blocks`, which a
+    /// unit test holds bit for bit to this one: a change here must be made there too.
+    #[inline(always)]
+    pub fn update(&mut self, g: &PairGeometry, dt: f64) -> (DVec3, DVec3) {
+        let pi = std::f64::consts::PI;
+        let r2 = self.radius * self.radius;
+        let area = pi * r2;
+        let inertia = 0.25 * pi * r2 * r2;
+        let polar = 2.0 * inertia;
+        let dtheta = g.dw * dt;
+        let twist = g.n.dot(dtheta);
+        let bend = dtheta - g.n * twist;
 
-    let fn_ = b.fn_ - b.kn * area * g.vn * dt;
-    let fs = rotate_into_plane(b.fs, g.n) - g.vs * (b.ks * area * dt);
-    let mt = g.n * (g.n.dot(b.mt) - b.ks * polar * twist);
-    let mb = rotate_into_plane(b.mb, g.n) - bend * (b.kn * inertia);
+        self.fn_ -= self.kn * area * g.vn * dt;
+        self.fs = rotate_into_plane(self.fs, g.n) - g.vs * (self.ks * area * dt);
+        self.mt = g.n * (g.n.dot(self.mt) - self.ks * polar * twist);
+        self.mb = rotate_into_plane(self.mb, g.n) - bend * (self.kn * inertia);
 
-    let sigma = -fn_ / area + mb.length() * b.radius / inertia;
-    let tau = fs.length() / area + mt.length() * b.radius / polar;
-    let state = if sigma >= b.sigma_c {
-        BROKE_TENSION
-    } else if tau >= b.tau_c {
-        BROKE_SHEAR
-    } else {
-        INTACT
-    };
-    BondStep {
-        fn_,
-        fs,
-        mt,
-        mb,
-        state,
-        force: g.n * fn_ + fs,
-        moment: mt + mb,
+        let sigma = -self.fn_ / area + self.mb.length() * self.radius / inertia;
+        let tau = self.fs.length() / area + self.mt.length() * self.radius / polar;
+        if sigma >= self.sigma_c {
+            self.state = BROKE_TENSION;
+        } else if tau >= self.tau_c {
+            self.state = BROKE_SHEAR;
+        }
+        if self.state != INTACT {
+            return (DVec3::ZERO, DVec3::ZERO);
+        }
+        (g.n * self.fn_ + self.fs, self.mt + self.mb)
     }
 }
 

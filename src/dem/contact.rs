@@ -56,29 +56,23 @@ pub fn pair_geometry(
 
 /// Rotates a vector that lay in the previous contact plane into the plane normal to `n`,
 /// keeping its magnitude (docs/physics.md §1.2 step 1; also used for bond shear force and bending moment).
-///
-/// Branch-free (both sides computed, then a select), so that the lane kernels that call it
-/// vectorise.
 #[inline(always)]
 pub fn rotate_into_plane(v: DVec3, n: DVec3) -> DVec3 {
     let p = v - n * v.dot(n);
     let lp2 = p.length_squared();
-    let k = (v.length_squared() / lp2).sqrt();
     if lp2 > 0.0 {
-        p * k
+        p * (v.length_squared() / lp2).sqrt()
     } else {
         p
     }
 }
 
 /// Series combination of two springs; zero when either is zero (a fully softened ball).
-/// Branch-free, as [`rotate_into_plane`].
 #[inline(always)]
 pub fn series(a: f64, b: f64) -> f64 {
     let s = a + b;
-    let v = a * b / s;
     if s > 0.0 {
-        v
+        a * b / s
     } else {
         0.0
     }
@@ -105,29 +99,24 @@ pub struct LinearParams {
 /// The normal force is absolute, `Kn U`; the shear force is incremental, rotated into the
 /// current contact plane and capped at `μ Fn`. Dashpot forces (docs/physics.md §1.4) are added after
 /// the slip test and never enter the shear history, so they cannot make the linear part tensile.
-///
-/// The one source of this law: the scalar path and every lane of
-/// [`super::kernel::linear_blocks`] call it. Branch-free, so that the lanes vectorise; with
-/// `cn` and `cs` zero (the kernel's case) the dashpot selects fold away.
 #[inline(always)]
 pub fn linear_force(fs: &mut DVec3, g: &PairGeometry, p: &LinearParams, dt: f64) -> DVec3 {
     let fn_elastic = p.kn * g.overlap;
-    let s = rotate_into_plane(*fs, g.n) - g.vs * (p.ks * dt);
+    let mut s = rotate_into_plane(*fs, g.n) - g.vs * (p.ks * dt);
     let fmax = p.mu * fn_elastic;
     let s2 = s.length_squared();
     let sliding = s2 > fmax * fmax;
-    let capped = s * (fmax / s2.sqrt());
-    let s = if sliding { capped } else { s };
+    if sliding {
+        s *= fmax / s2.sqrt();
+    }
     *fs = s;
-    let fnormal = if p.cn > 0.0 {
-        (fn_elastic - p.cn * g.vn).max(0.0)
-    } else {
-        fn_elastic
-    };
-    let shear = if p.cs > 0.0 && !sliding {
-        s - g.vs * p.cs
-    } else {
-        s
-    };
+    let mut fnormal = fn_elastic;
+    let mut shear = s;
+    if p.cn > 0.0 {
+        fnormal = (fnormal - p.cn * g.vn).max(0.0);
+    }
+    if p.cs > 0.0 && !sliding {
+        shear -= g.vs * p.cs;
+    }
     g.n * fnormal + shear
 }

@@ -12,8 +12,8 @@
 //! What makes the step fast, without changing what it computes:
 //! - **Vectorised contact kernel** ([`kernel`]): the linear contact law runs on blocks of
 //!   8 pairs in vector registers (AVX-512 or AVX2, picked at run time), reading the balls'
-//!   data with gathers. Each lane calls the law's one scalar function, written branch-free,
-//!   so the results are bitwise those of the scalar path (unit test, golden file).
+//!   data with gathers. The lanes do the scalar path's operations in the same order, so the
+//!   results are bitwise those of the scalar code (unit test, golden file unchanged).
 //! - **Half Verlet list with stored per-pair forces**, summed per ball in partner-id order
 //!   (deterministic, layout-independent); the gather and the damping are branch-free, since
 //!   the side of a pair and the sign of a velocity are unpredictable.

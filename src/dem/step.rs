@@ -10,7 +10,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 #[cfg(test)]
-use super::bond::{parallel_bond, INTACT};
+use super::bond::INTACT;
 use super::bond::{Bond, BreakEvent, BreakMode, BROKE_SHEAR, BROKE_TENSION, GONE};
 use super::contact::{linear_force, pair_geometry, series, LinearParams};
 use super::integrate::{
@@ -453,13 +453,11 @@ pub(crate) fn bond_pair(p: &Particles, bd: &mut Bond, o: &mut PairOut, dt: f64) 
         p.omega[a],
         p.omega[b],
     );
-    let s = parallel_bond(bd, &g, dt);
-    (bd.fn_, bd.fs, bd.mt, bd.mb, bd.state) = (s.fn_, s.fs, s.mt, s.mb, s.state);
+    let (f, m) = bd.update(&g, dt);
     if bd.state != INTACT {
         *o = PairOut::default();
         return 1;
     }
-    let (f, m) = (s.force, s.moment);
     *o = PairOut {
         f,
         ta: (g.point - xa).cross(-f) - m,
