@@ -21,6 +21,7 @@
 //! | [`lab`] | the virtual laboratory: UCS, triaxial, envelope, calibration |
 //! | [`scenario`] | the TOML scenario schema, presets, validation, the run driver, the specimen cache |
 //! | [`output`] | CSV tables, VTK for ParaView, figures, breakout metrics |
+//! | [`run_folder`] | the files of a run folder as types (`summary.json`) |
 //! | [`reproduce`] | the paper's cases and the report |
 //! | [`bench`] | the stepping benchmark of `sanding bench` |
 //! | [`fsutil`], [`units`] | atomic writes; unit conversions |
@@ -39,6 +40,7 @@ pub mod lab;
 pub mod measure;
 pub mod output;
 pub mod reproduce;
+pub mod run_folder;
 pub mod scenario;
 pub mod specimen;
 pub mod units;

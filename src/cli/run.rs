@@ -95,7 +95,7 @@ fn load(path: &PathBuf) -> anyhow::Result<Scenario> {
         .with_context(|| format!("{} is not a valid scenario", path.display()))
 }
 
-fn report(s: &run::Summary) {
+fn report(s: &sanding::run_folder::RunSummary) {
     println!(
         "produced {:.4} g of sand ({} grains; {:.4} g before the flow), bonds broken {} tension / {} shear, {:.1} s",
         s.produced_mass_g, s.produced_count, s.produced_mass_preflow_g, s.bonds_broken_tension, s.bonds_broken_shear, s.wall_time_s

@@ -24,6 +24,7 @@ use crate::output::breakout::{
 use crate::output::plot::{draw_all, AnalyticalCurves, BreakPhases, RunFigures};
 use crate::output::vtk::VtkSeries;
 use crate::output::{BallsFrame, BondsFrame, BreakPoint, GridFrame, RingProfile, SeriesRow};
+use crate::run_folder::{RunSummary, StageSeconds};
 use crate::specimen::{self, Specimen};
 
 /// Errors of a run; each says what to do.
@@ -111,49 +112,6 @@ struct RunExtra {
     flow_steps: u64,
 }
 
-/// The final figures of a run (`summary.json`).
-#[derive(Clone, Debug, Serialize)]
-pub struct Summary {
-    pub name: String,
-    pub version: String,
-    pub seed: u64,
-    pub initial_mass_g: f64,
-    pub drilled_mass_g: f64,
-    pub produced_mass_g: f64,
-    pub produced_mass_preflow_g: f64,
-    pub remaining_mass_g: f64,
-    pub produced_count: u64,
-    pub bonds_broken_tension: u64,
-    pub bonds_broken_shear: u64,
-    pub bonds_broken_tension_preflow: u64,
-    pub bonds_broken_shear_preflow: u64,
-    pub flow_iterations: u64,
-    pub simulated_time_s: f64,
-    pub dt_s: f64,
-    pub damping: f64,
-    pub wall_time_s: f64,
-    pub balls: usize,
-    /// Simulated time at which drilling began: breaks before it come from loading.
-    pub drill_time_s: Option<f64>,
-    /// Simulated time at which the coupled flow began (`None` for a dry run): breaks before
-    /// it are the dry state ([`preflow_metrics`]).
-    pub flow_start_time_s: Option<f64>,
-    /// Wall-clock seconds of the coupled iterations alone (preparation excluded).
-    pub flow_wall_time_s: f64,
-    /// DEM steps of the coupled iterations; with `flow_wall_time_s`, the flow phase's speed.
-    pub flow_steps: u64,
-    /// Balls in the fewest-filled measurement sphere of the flow grid at the end of the run
-    /// (paper §4.2: a sphere needs ≥ 6 balls); spheres at the hole lose balls to production.
-    pub sphere_balls_min: Option<u32>,
-    /// Median balls per measurement sphere of the flow grid at the end of the run.
-    pub sphere_balls_median: Option<f64>,
-    /// Wall-clock seconds per stage of the flow phase since the run started or resumed
-    ///: the coupling stages (`update_blocks`,
-    /// `pressure_solve`, `seepage`, `dem`, `strain`, `production`) and, within `dem`, the
-    /// DEM stages of `step()` (`dem_neighbours`, `dem_contacts`, …).
-    pub flow_stage_seconds: Option<serde_json::Map<String, serde_json::Value>>,
-}
-
 struct Log {
     quiet: bool,
     bar: Option<indicatif::ProgressBar>,
@@ -214,7 +172,7 @@ fn available_memory() -> Option<u64> {
 
 /// Runs a scenario into `out`, which must not hold a previous run. A sweep runs each case
 /// into `out/KEY=VALUE/` and returns the last summary.
-pub fn run(scn: &Scenario, out: &Path, opts: &RunOptions) -> Result<Summary, RunError> {
+pub fn run(scn: &Scenario, out: &Path, opts: &RunOptions) -> Result<RunSummary, RunError> {
     scn.validate()?;
     if scn.sweep.is_some() {
         refuse_non_empty(out)?;
@@ -259,7 +217,7 @@ fn refuse_non_empty(out: &Path) -> Result<(), RunError> {
 }
 
 /// Continues the run in `dir` from its last checkpoint (for a sweep: every unfinished case).
-pub fn resume(dir: &Path, opts: &RunOptions) -> Result<Summary, RunError> {
+pub fn resume(dir: &Path, opts: &RunOptions) -> Result<RunSummary, RunError> {
     let sp = dir.join("scenario.toml");
     let text = std::fs::read_to_string(&sp).map_err(io(&sp))?;
     let scn = Scenario::from_toml(&text)?;
@@ -335,7 +293,7 @@ fn drive(
     dir: &Path,
     ck: Option<Checkpoint>,
     opts: &RunOptions,
-) -> Result<Summary, RunError> {
+) -> Result<RunSummary, RunError> {
     INTERRUPTED.store(false, Ordering::SeqCst);
     let quiet = opts.quiet || std::env::var_os("SANDING_QUIET").is_some();
     if quiet {
@@ -375,8 +333,9 @@ fn drive(
         }
         let ring = rings(&spec, scn, None, &mut extra);
         write_common(scn, dir, &spec, None, &extra)?;
-        let summary = summary(scn, &spec, None, &extra, wall0 + t0.elapsed().as_secs_f64());
-        finish(scn, dir, &spec, None, &summary, ring.as_ref(), &log)?;
+        let wall = wall0 + t0.elapsed().as_secs_f64();
+        let summary = summary(scn, &spec, None, &extra, wall, ring.as_ref());
+        finish(scn, dir, &summary, &log)?;
         return Ok(summary);
     }
 
@@ -471,16 +430,9 @@ fn drive(
         Some(&c),
         &extra,
         wall0 + t0.elapsed().as_secs_f64(),
-    );
-    finish(
-        scn,
-        dir,
-        &c.spec,
-        Some(&c),
-        &summary,
         last_ring.as_ref(),
-        &log,
-    )?;
+    );
+    finish(scn, dir, &summary, &log)?;
     Ok(summary)
 }
 
@@ -903,7 +855,8 @@ fn summary(
     c: Option<&Coupled>,
     extra: &RunExtra,
     wall: f64,
-) -> Summary {
+    ring: Option<&RingProfile>,
+) -> RunSummary {
     let sim = &spec.sim;
     let (pre, flow, count, pre_t, pre_s) = match c {
         Some(c) => (
@@ -915,19 +868,10 @@ fn summary(
         ),
         None => (0.0, 0.0, 0, sim.broken[0], sim.broken[1]),
     };
-    let stages = c.map(|c| {
-        let mut m = match serde_json::to_value(c.times) {
-            Ok(serde_json::Value::Object(m)) => m,
-            _ => serde_json::Map::new(),
-        };
-        for (k, v) in c.spec.sim.times.named() {
-            m.insert(format!("dem_{k}"), v.into());
-        }
-        m
-    });
+    let stages = c.map(|c| StageSeconds::new(&c.times, &c.spec.sim.times));
     let mut counts = c.map_or(Vec::new(), |c| c.sphere_counts());
     counts.sort_unstable();
-    Summary {
+    RunSummary {
         name: scn.run.name.clone(),
         version: env!("CARGO_PKG_VERSION").into(),
         seed: scn.run.seed,
@@ -949,37 +893,21 @@ fn summary(
         balls: sim.particles.len(),
         drill_time_s: spec.drill_time,
         flow_start_time_s: c.map(|c| c.state.flow_start_time),
-        flow_wall_time_s: extra.flow_wall_time,
-        flow_steps: extra.flow_steps,
+        flow_wall_time_s: Some(extra.flow_wall_time),
+        flow_steps: Some(extra.flow_steps),
         flow_stage_seconds: stages,
         sphere_balls_min: counts.first().copied(),
         sphere_balls_median: (!counts.is_empty()).then(|| {
             let n = counts.len();
             0.5 * (counts[(n - 1) / 2] + counts[n / 2]) as f64
         }),
+        metrics: breakout_metrics(spec, scn, c, ring),
     }
 }
 
-fn finish(
-    scn: &Scenario,
-    dir: &Path,
-    spec: &Specimen,
-    c: Option<&Coupled>,
-    s: &Summary,
-    ring: Option<&RingProfile>,
-    log: &Log,
-) -> Result<(), RunError> {
-    let m = breakout_metrics(spec, scn, c, ring);
-    let mut v = serde_json::to_value(s).expect("summary serialises");
-    let mv = serde_json::to_value(&m).expect("metrics serialise");
-    if let (Some(o), Some(mo)) = (v.as_object_mut(), mv.as_object()) {
-        for (k, x) in mo {
-            o.insert(k.clone(), x.clone());
-        }
-    }
+fn finish(scn: &Scenario, dir: &Path, s: &RunSummary, log: &Log) -> Result<(), RunError> {
     let p = dir.join("summary.json");
-    let text = serde_json::to_string_pretty(&v).expect("json");
-    write_atomic(&p, text.as_bytes()).map_err(io(&p))?;
+    write_atomic(&p, s.to_json().as_bytes()).map_err(io(&p))?;
     if scn.output.figures {
         figures(scn, dir)?;
     }
