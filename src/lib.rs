@@ -21,7 +21,7 @@
 //! | [`lab`] | the virtual laboratory: UCS, triaxial, envelope, calibration |
 //! | [`scenario`] | the TOML scenario schema, presets, validation, the run driver, the specimen cache |
 //! | [`output`] | CSV tables, VTK for ParaView, figures, breakout metrics |
-//! | [`run_folder`] | the files of a run folder as types (`summary.json`) |
+//! | [`run_folder`] | the files of a run folder as types, and `RunFolder`, their one reader |
 //! | [`reproduce`] | the paper's cases and the report |
 //! | [`bench`] | the stepping benchmark of `sanding bench` |
 //! | [`fsutil`], [`units`] | atomic writes; unit conversions |

@@ -288,7 +288,9 @@ print("vtk ok")
     assert!((rebuilt - t0).abs() <= 1e-12 * t0, "{rebuilt} vs {t0}");
     // The cracks before the flow (split off breaks.csv by time at the flow's start) and the
     // engine's count of those during the flow add up to all since drilling.
-    let dry = sanding::scenario::run::preflow_metrics(&scn, &dir).unwrap();
+    let dry = sanding::run_folder::RunFolder::open(&dir)
+        .and_then(|f| f.preflow_metrics())
+        .unwrap();
     let in_flow =
         v["bonds_broken_tension"].as_u64().unwrap() + v["bonds_broken_shear"].as_u64().unwrap();
     println!(

@@ -137,8 +137,8 @@ pub fn mode_code(mode: BreakMode) -> u8 {
     }
 }
 
-/// One row of `series.csv` as far as the figures and the onset metric need it (the
-/// column names; other columns of the file are ignored when reading).
+/// One row of `series.csv` as far as the figures, the onset metric and the report need it
+/// (the column names; other columns of the file are ignored when reading).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct SeriesRow {
     /// Simulated time (s).
@@ -155,6 +155,14 @@ pub struct SeriesRow {
     /// the mass instead.
     #[serde(default = "nan", deserialize_with = "nan_if_empty")]
     pub sanding_rate_g_s: f64,
+    /// Bonds broken since the flow began, in tension and in shear.
+    #[serde(default)]
+    pub bonds_broken_tension: u64,
+    #[serde(default)]
+    pub bonds_broken_shear: u64,
+    /// The DEM time step of the record's iteration (s).
+    #[serde(default)]
+    pub dt_s: f64,
 }
 
 fn nan() -> f64 {

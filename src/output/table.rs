@@ -105,6 +105,21 @@ pub fn ring_profiles(rows: &[RingRow]) -> Vec<RingProfile> {
         .collect()
 }
 
+/// One row of `produced.csv`: a grain counted as produced, where it came from (mm) and
+/// whether it fell before the flow began.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ProducedRow {
+    pub time_s: f64,
+    pub id: u64,
+    pub radius_mm: f64,
+    pub mass_g: f64,
+    pub origin_x_mm: f64,
+    pub origin_y_mm: f64,
+    pub origin_z_mm: f64,
+    #[serde(default)]
+    pub preflow: bool,
+}
+
 /// One row of `blocks.csv`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct BlockRow {

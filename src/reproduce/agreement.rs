@@ -7,7 +7,7 @@
 //! Two comparisons are made on the paper's own footing rather than on the end-of-run table:
 //! - the block breakouts' depths are the paper's *dry* plastic thickness (§4.3: before flow),
 //!   so they are taken from the cracks made before the flow began
-//!   ([`crate::scenario::run::preflow_metrics`]);
+//!   ([`crate::run_folder::RunFolder::preflow_metrics`]);
 //! - the step-rate tests' final steps (σ' 58 MPa at P0 20 MPa against σ' 65 MPa at P0 1 MPa,
 //!   Fig. 18–20) are compared over the same length of time from the start of each step: the
 //!   65 MPa case's last step runs for the rest of its flow time (0.52–0.6 s in the paper)
@@ -19,7 +19,7 @@ use super::{
     fraction, mohr_coulomb_ucs, p0_masses, pooled_v_shape, risnes_thickness, spread, summary,
     sweep_curves, table2_strength, table2_ucs, value_at, TABLE1_STRENGTH,
 };
-use crate::scenario::run::{before, flow_start_time_s, metrics_upto, preflow_metrics};
+use crate::run_folder::{RunFolder, RunSummary};
 use crate::scenario::Scenario;
 
 /// Two figures agree when their ratio lies within [1/FACTOR, FACTOR]: the margin
@@ -116,12 +116,9 @@ fn finished(out: &Path, name: &str) -> Option<(Scenario, Vec<(String, PathBuf)>)
         .then_some((s, runs))
 }
 
-/// The mean over a case's runs (seeds in the quick version) of a summary number.
-fn mean_of(runs: &[(String, PathBuf)], key: &str) -> Option<f64> {
-    let v: Option<Vec<f64>> = runs
-        .iter()
-        .map(|(_, d)| summary(d)?[key].as_f64())
-        .collect();
+/// The mean over a case's runs (seeds in the quick version) of a summary figure.
+fn mean_of(runs: &[(String, PathBuf)], key: impl Fn(&RunSummary) -> Option<f64>) -> Option<f64> {
+    let v: Option<Vec<f64>> = runs.iter().map(|(_, d)| key(&summary(d)?)).collect();
     let v = v?;
     (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
 }
@@ -136,10 +133,10 @@ fn fraction_note(out: &Path, name: &str) -> String {
 /// The dry (before-flow) metrics of a block case: the mean over its runs of the deepest
 /// and of the mean failed-zone depth (mm), and the V-shape ratio of the pooled counts.
 /// Single runs and seed sweeps only: every run has its own dry state.
-fn dry_state(s: &Scenario, runs: &[(String, PathBuf)]) -> Option<(f64, f64, f64)> {
+fn dry_state(runs: &[(String, PathBuf)]) -> Option<(f64, f64, f64)> {
     let mut m = Vec::new();
     for (_, d) in runs {
-        m.push(preflow_metrics(s, d).ok()?);
+        m.push(RunFolder::open(d).ok()?.preflow_metrics().ok()?);
     }
     let n = m.len().max(1) as f64;
     let (h, big) = m.iter().fold((0, 0), |a, x| {
@@ -177,7 +174,7 @@ fn twc_dry(out: &Path) -> Check {
     let Some((s, runs)) = finished(out, "twc-dry") else {
         return c;
     };
-    let Some(dem) = mean_of(&runs, "plastic_width_mm") else {
+    let Some(dem) = mean_of(&runs, |s| s.metrics.plastic_width_mm) else {
         return c;
     };
     let (t1, _) = risnes_thickness(&s, 0.0, TABLE1_STRENGTH);
@@ -204,8 +201,8 @@ fn twc_flow(out: &Path) -> Check {
         return c;
     };
     let (Some(w), Some(w0)) = (
-        mean_of(&runs, "plastic_width_mm"),
-        mean_of(&dry, "plastic_width_mm"),
+        mean_of(&runs, |s| s.metrics.plastic_width_mm),
+        mean_of(&dry, |s| s.metrics.plastic_width_mm),
     ) else {
         return c;
     };
@@ -213,7 +210,8 @@ fn twc_flow(out: &Path) -> Check {
     let (t1, _) = risnes_thickness(&s, p0, TABLE1_STRENGTH);
     let step = s.output.ring_spacing_mm;
     // The cracks tell the growth too (not the criterion: the paper's Fig. 8 is in stresses).
-    let cracks = match (dry_state(&s, &runs), mean_of(&runs, "failed_zone_depth_mean_mm")) {
+    let end_mean = mean_of(&runs, |s| Some(s.metrics.failed_zone_depth_mean_mm));
+    let cracks = match (dry_state(&runs), end_mean) {
         (Some((_, before, _)), Some(end)) => format!(
             "; cracks: mean failed-zone depth {before:.2} mm before the flow, {end:.2} mm at its end"
         ),
@@ -255,13 +253,13 @@ fn block_depths(out: &Path) -> Vec<Check> {
         .iter()
         .map(|&(name, paper, mm)| {
             let mut c = check(name, paper);
-            let Some((s, runs)) = finished(out, name) else {
+            let Some((_, runs)) = finished(out, name) else {
                 return c;
             };
             let (Some((dmax, dmean, _)), Some(end_max), Some(end_mean)) = (
-                dry_state(&s, &runs),
-                mean_of(&runs, "failed_zone_depth_max_mm"),
-                mean_of(&runs, "failed_zone_depth_mean_mm"),
+                dry_state(&runs),
+                mean_of(&runs, |s| Some(s.metrics.failed_zone_depth_max_mm)),
+                mean_of(&runs, |s| Some(s.metrics.failed_zone_depth_mean_mm)),
             ) else {
                 return c;
             };
@@ -292,14 +290,14 @@ fn block_shapes(out: &Path) -> Vec<Check> {
         (&mut aniso, "block-aniso", true),
         (&mut iso, "block-iso", false),
     ] {
-        let Some((s, runs)) = finished(out, name) else {
+        let Some((_, runs)) = finished(out, name) else {
             continue;
         };
         let Some((h, big, ratio)) = pooled_v_shape(&out.join(name)) else {
             continue;
         };
-        let depth = mean_of(&runs, "depth_ratio_h_H");
-        let dry = dry_state(&s, &runs).map_or(String::new(), |d| {
+        let depth = mean_of(&runs, |s| Some(s.metrics.depth_ratio_h_big_h));
+        let dry = dry_state(&runs).map_or(String::new(), |d| {
             format!("; before the flow: V-shape ratio {:.2}", d.2)
         });
         c.ours = format!(
@@ -332,8 +330,8 @@ fn iso_against_aniso_sand(out: &Path) -> Check {
         return c;
     };
     let (Some(mi), Some(ma)) = (
-        mean_of(&ri, "produced_mass_g"),
-        mean_of(&ra, "produced_mass_g"),
+        mean_of(&ri, |s| Some(s.produced_mass_g)),
+        mean_of(&ra, |s| Some(s.produced_mass_g)),
     ) else {
         return c;
     };
@@ -356,10 +354,10 @@ fn iso_against_aniso_sand(out: &Path) -> Check {
             ));
         }
         let (di, da, ri_h, ra_h) = (
-            mean_of(&ri, "failed_zone_depth_mean_mm")?,
-            mean_of(&ra, "failed_zone_depth_mean_mm")?,
-            mean_of(&ri, "depth_ratio_h_H")?,
-            mean_of(&ra, "depth_ratio_h_H")?,
+            mean_of(&ri, |s| Some(s.metrics.failed_zone_depth_mean_mm))?,
+            mean_of(&ra, |s| Some(s.metrics.failed_zone_depth_mean_mm))?,
+            mean_of(&ri, |s| Some(s.metrics.depth_ratio_h_big_h))?,
+            mean_of(&ra, |s| Some(s.metrics.depth_ratio_h_big_h))?,
         );
         if ma < mi && di > da && (V_NEAR.0..=V_NEAR.1).contains(&ri_h) && ra_h >= V_CLEAR {
             why.push(format!(
@@ -457,19 +455,11 @@ pub(super) struct StepSpan {
 }
 
 /// A run's records, with the flow's start as a first record of nothing produced.
-pub(super) fn records(s: &Scenario, dir: &Path) -> Option<Vec<Record>> {
-    #[derive(serde::Deserialize)]
-    struct Row {
-        time_s: f64,
-        load_step: usize,
-        produced_mass_g: f64,
-        bonds_broken_tension: u64,
-        bonds_broken_shear: u64,
-        produced_count: u64,
-    }
-    let rows: Vec<Row> = crate::output::table::read_csv(&dir.join("series.csv")).ok()?;
+pub(super) fn records(dir: &Path) -> Option<Vec<Record>> {
+    let f = RunFolder::open(dir).ok()?;
+    let rows = f.series().ok()?;
     let mut v = vec![Record {
-        time_s: flow_start_time_s(s, dir)?,
+        time_s: f.flow_start_time_s()?,
         load_step: 0,
         mass_g: 0.0,
         breaks: 0,
@@ -477,7 +467,7 @@ pub(super) fn records(s: &Scenario, dir: &Path) -> Option<Vec<Record>> {
     }];
     v.extend(rows.iter().map(|r| Record {
         time_s: r.time_s,
-        load_step: r.load_step,
+        load_step: r.load_step as usize,
         mass_g: r.produced_mass_g,
         breaks: r.bonds_broken_tension + r.bonds_broken_shear,
         grains: r.produced_count,
@@ -577,7 +567,7 @@ fn step_rate(out: &Path) -> Vec<Check> {
     let load = |name: &str| {
         let (s, r) = finished(out, name)?;
         let d = r.first()?.1.clone();
-        let recs = records(&s, &d)?;
+        let recs = records(&d)?;
         let sp = spans(&recs);
         (!sp.is_empty()).then_some((s, d, recs, sp))
     };
@@ -661,17 +651,18 @@ fn step_rate(out: &Path) -> Vec<Check> {
         // Fig. 20: mean failed-zone depth at the end of the last step of the 58 case's
         // level before its final one (σ' 50, P0 20 MPa), and after `span` into each final
         // step.
-        let depth = |s: &Scenario, d: &Path, t: f64| {
-            metrics_upto(s, d, before(d, t))
+        let depth = |d: &Path, t: f64| {
+            let f = RunFolder::open(d).ok()?;
+            f.metrics_upto(f.before(t))
                 .ok()
                 .map(|m| m.failed_zone_depth_mean_mm)
         };
         let final_level = level_of(sa, fa.k);
         if let Some(prev) = spa.iter().rev().find(|x| level_of(sa, x.k) != final_level) {
             if let (Some(d50), Some(d58), Some(d65)) = (
-                depth(sa, da, prev.t1),
-                depth(sa, da, fa.t0 + span),
-                depth(sb, db, fb.t0 + span),
+                depth(da, prev.t1),
+                depth(da, fa.t0 + span),
+                depth(db, fb.t0 + span),
             ) {
                 zone.ours = format!(
                     "mean failed-zone depth at the end of {} {d50:.2} mm; {:.2} ms into the final \
@@ -705,8 +696,8 @@ impl FlowFailure {
     fn read(dir: &Path) -> Option<Self> {
         let v = summary(dir)?;
         Some(Self {
-            breaks: v["bonds_broken_tension"].as_u64()? + v["bonds_broken_shear"].as_u64()?,
-            depth_mm: v["failed_zone_depth_max_mm"].as_f64()?,
+            breaks: v.bonds_broken_tension + v.bonds_broken_shear,
+            depth_mm: v.metrics.failed_zone_depth_max_mm,
         })
     }
 }
@@ -818,11 +809,7 @@ fn sensitivities(out: &Path) -> Vec<Check> {
             .iter()
             .filter_map(|(l, d)| {
                 let k: f64 = l.split_once('=')?.1.parse().ok()?;
-                Some((
-                    k,
-                    summary(d)?["produced_mass_g"].as_f64()?,
-                    FlowFailure::read(d),
-                ))
+                Some((k, summary(d)?.produced_mass_g, FlowFailure::read(d)))
             })
             .collect();
         pts.sort_by(|a, b| a.0.total_cmp(&b.0));
@@ -857,8 +844,8 @@ fn sensitivities(out: &Path) -> Vec<Check> {
                 let v = summary(d)?;
                 Some((
                     l.split_once('=').map_or(l.as_str(), |x| x.1).to_string(),
-                    v["produced_mass_g"].as_f64()?,
-                    v["sphere_balls_min"].as_u64()?,
+                    v.produced_mass_g,
+                    u64::from(v.sphere_balls_min?),
                 ))
             })
             .collect();

@@ -12,6 +12,7 @@ use std::time::Instant;
 pub mod agreement;
 
 use crate::analytical::{KirschInput, OuterStress, RisnesInput};
+use crate::run_folder::{RunFolder, RunSummary};
 use crate::scenario::presets::preset;
 use crate::scenario::run::{resume, run, RunError, RunOptions};
 use crate::scenario::{Scenario, ShapeKind, Sweep};
@@ -272,17 +273,13 @@ pub fn reanalyse_all(out: &Path) -> Result<usize, RunError> {
             sub_runs(&case)
         };
         for d in runs {
-            let toml = d.join("scenario.toml");
             if !d.join("summary.json").exists()
                 || !crate::output::table::csv_exists(&d.join("breaks.csv"))
+                || !d.join("scenario.toml").exists()
             {
                 continue;
             }
-            let Ok(text) = std::fs::read_to_string(&toml) else {
-                continue;
-            };
-            let scn = Scenario::from_toml(&text)
-                .map_err(|e| RunError::Refused(format!("{}: {e}", toml.display())))?;
+            let scn = RunFolder::open(&d)?.scenario()?;
             changed += crate::scenario::run::reanalyse(&scn, &d)? as usize;
         }
     }
@@ -309,7 +306,7 @@ fn runs_wall_time(dir: &Path) -> f64 {
     sub_runs(dir)
         .iter()
         .chain(std::iter::once(&dir.to_path_buf()))
-        .filter_map(|d| summary(d)?.get("wall_time_s")?.as_f64())
+        .filter_map(|d| Some(summary(d)?.wall_time_s))
         .sum()
 }
 
@@ -329,9 +326,9 @@ pub fn pooled_v_shape(dir: &Path) -> Option<(usize, usize, f64)> {
     };
     let (mut h, mut big) = (0, 0);
     for d in &dirs {
-        let v = summary(d)?;
-        h += v["breaks_near_sigma_h"].as_u64()? as usize;
-        big += v["breaks_near_sigma_H"].as_u64()? as usize;
+        let m = summary(d)?.metrics;
+        h += m.breaks_near_sigma_h;
+        big += m.breaks_near_sigma_big_h;
     }
     (!dirs.is_empty()).then(|| (h, big, crate::output::breakout::v_shape_ratio(h, big)))
 }
@@ -382,14 +379,14 @@ fn p0_series_line(runs: &[(String, PathBuf)]) -> Option<String> {
         .filter_map(|(label, d)| {
             let p0 = label.strip_prefix("p0_mpa=")?;
             let key: f64 = p0.parse().ok()?;
-            let s = Scenario::from_toml(&std::fs::read_to_string(d.join("scenario.toml")).ok()?)
-                .ok()?;
+            let f = RunFolder::open(d).ok()?;
+            let s = f.scenario().ok()?;
             let limit: f64 = s.schedule.iter().map(|st| st.max_time_s).sum();
-            let v = summary(d)?;
-            let its = v["flow_iterations"].as_u64()?;
-            let t0 = crate::scenario::run::flow_start_time_s(&s, d)?;
-            let t = v["simulated_time_s"].as_f64()? - t0;
-            let dt_it = v["dt_s"].as_f64()? * s.flow.dem_steps_per_iteration as f64;
+            let v = f.summary().ok()?;
+            let its = v.flow_iterations;
+            let t0 = f.flow_start_time_s()?;
+            let t = v.simulated_time_s - t0;
+            let dt_it = v.dt_s * s.flow.dem_steps_per_iteration as f64;
             rule = (s.flow.steady_iterations, s.flow.steady_mass_tolerance);
             let text = if t < limit - 0.5 * dt_it {
                 format!(
@@ -438,7 +435,7 @@ fn p0_masses(runs: &[(String, PathBuf)]) -> Option<Vec<(f64, f64)>> {
     let mut pts: Vec<(f64, f64)> = Vec::new();
     for (label, d) in runs {
         let p0: f64 = label.strip_prefix("p0_mpa=")?.parse().ok()?;
-        pts.push((p0, summary(d)?["produced_mass_g"].as_f64()?));
+        pts.push((p0, summary(d)?.produced_mass_g));
     }
     pts.sort_by(|a, b| a.0.total_cmp(&b.0));
     Some(pts)
@@ -457,7 +454,7 @@ fn spread(m: &[f64]) -> f64 {
 /// paper's onset at σ' = 30 MPa. The first grain's load step is given too.
 fn onset_line(s: &Scenario, dir: &Path) -> Option<String> {
     let v = summary(dir)?;
-    let spans = agreement::spans(&agreement::records(s, dir)?);
+    let spans = agreement::spans(&agreement::records(dir)?);
     /// (σ'H/σ'h label, level mass g, [(P0 MPa, step mass g)]).
     type Level = (String, f64, Vec<(f64, f64)>);
     let mut levels: Vec<Level> = Vec::new();
@@ -473,8 +470,9 @@ fn onset_line(s: &Scenario, dir: &Path) -> Option<String> {
             _ => levels.push((key, sp.mass, vec![(st.p0_mpa, sp.mass)])),
         }
     }
-    let first = v["onset_load_step"]
-        .as_u64()
+    let first = v
+        .metrics
+        .onset_load_step
         .map_or("none".to_string(), |k| format!("load step {k}"));
     let lo = spans.iter().map(|x| x.iterations).min().unwrap_or(0);
     let hi = spans.iter().map(|x| x.iterations).max().unwrap_or(0);
@@ -521,25 +519,16 @@ pub(crate) struct SweepCurve {
 /// starts at the first iteration's start (its end time less `dem_steps_per_iteration` × its
 /// Δt), so runs with different Δt line up.
 pub(crate) fn sweep_curves(runs: &[(String, PathBuf)]) -> Vec<SweepCurve> {
-    #[derive(serde::Deserialize)]
-    struct Row {
-        time_s: f64,
-        produced_mass_g: f64,
-    }
     let mut out = Vec::new();
     for (label, d) in runs {
-        if !d.join("summary.json").exists() {
+        let Some(f) = RunFolder::open(d).ok().filter(|f| f.finished()) else {
             continue;
-        }
-        let Ok(rows) = crate::output::table::read_csv::<Row>(&d.join("series.csv")) else {
+        };
+        let Ok(rows) = f.series() else {
             continue;
         };
         // Each run's own scenario: the swept value may be the steps per iteration.
-        let Some(t0) = std::fs::read_to_string(d.join("scenario.toml"))
-            .ok()
-            .and_then(|t| Scenario::from_toml(&t).ok())
-            .and_then(|s| crate::scenario::run::flow_start_time_s(&s, d))
-        else {
+        let Some(t0) = f.flow_start_time_s() else {
             continue;
         };
         out.push(SweepCurve {
@@ -565,10 +554,7 @@ pub fn sweep_figures(out: &Path) -> Result<Vec<PathBuf>, RunError> {
     let mut made = Vec::new();
     for (name, fig, _) in CASES {
         let dir = out.join(name);
-        let Some(s) = std::fs::read_to_string(dir.join("scenario.toml"))
-            .ok()
-            .and_then(|t| Scenario::from_toml(&t).ok())
-        else {
+        let Some(s) = RunFolder::open(&dir).and_then(|f| f.scenario()).ok() else {
             continue;
         };
         let Some(w) = &s.sweep else { continue };
@@ -596,14 +582,14 @@ pub fn sweep_figures(out: &Path) -> Result<Vec<PathBuf>, RunError> {
 /// The sensitivity studies (Fig. 12, 13, §4.2): produced mass per value and its spread,
 /// and for the sphere-size study the balls per measurement sphere.
 fn sensitivity_line(key: &str, runs: &[(String, PathBuf)]) -> Option<String> {
-    let mut pts: Vec<(String, f64, serde_json::Value)> = Vec::new();
+    let mut pts: Vec<(String, f64, RunSummary)> = Vec::new();
     for (label, d) in runs {
         let v = summary(d)?;
         let value = label
             .split_once('=')
             .map_or(label.as_str(), |x| x.1)
             .to_string();
-        pts.push((value, v["produced_mass_g"].as_f64()?, v));
+        pts.push((value, v.produced_mass_g, v));
     }
     let all: Vec<f64> = pts.iter().map(|x| x.1).collect();
     let masses = pts
@@ -653,9 +639,8 @@ fn sensitivity_line(key: &str, runs: &[(String, PathBuf)]) -> Option<String> {
                 .map(|(k, _, v)| {
                     format!(
                         "{k}: min {}, median {}",
-                        int(v, "sphere_balls_min"),
-                        v["sphere_balls_median"]
-                            .as_f64()
+                        int(v.sphere_balls_min),
+                        v.sphere_balls_median
                             .map_or("—".into(), |x| format!("{x:.0}"))
                     )
                 })
@@ -691,16 +676,21 @@ fn value_at(pts: &[(f64, f64)], t: f64) -> f64 {
 
 /// (fraction run, the paper's flow time per run s) of a case folder run with `--fraction`.
 fn fraction(dir: &Path) -> Option<(f64, f64)> {
-    let f: serde_json::Value =
+    #[derive(serde::Deserialize)]
+    struct Fraction {
+        fraction: f64,
+        full_time_s: f64,
+    }
+    let f: Fraction =
         serde_json::from_str(&std::fs::read_to_string(dir.join("fraction.json")).ok()?).ok()?;
-    Some((f["fraction"].as_f64()?, f["full_time_s"].as_f64()?))
+    Some((f.fraction, f.full_time_s))
 }
 
 /// A case's scenario (its `scenario.toml` under `out`) and its run folders: one, or one per
 /// value of its sweep, labelled `key=value`.
 fn case_runs(out: &Path, name: &str) -> Option<(Scenario, Vec<(String, PathBuf)>)> {
     let dir = out.join(name);
-    let s = Scenario::from_toml(&std::fs::read_to_string(dir.join("scenario.toml")).ok()?).ok()?;
+    let s = RunFolder::open(&dir).ok()?.scenario().ok()?;
     let runs = match s.expand() {
         Ok(v) if s.sweep.is_some() => v
             .into_iter()
@@ -718,9 +708,9 @@ fn fraction_line(dir: &Path, runs: &[(String, PathBuf)]) -> Option<String> {
     let (mut wall, mut steps, mut dt) = (0.0, 0.0, 0.0);
     for (_, d) in runs {
         let v = summary(d)?;
-        wall += v["flow_wall_time_s"].as_f64()?;
-        steps += v["flow_steps"].as_f64()?;
-        dt = v["dt_s"].as_f64()?;
+        wall += v.flow_wall_time_s?;
+        steps += v.flow_steps? as f64;
+        dt = v.dt_s;
     }
     let n = runs.len() as f64;
     let sps = steps / wall.max(1e-9);
@@ -736,18 +726,17 @@ fn fraction_line(dir: &Path, runs: &[(String, PathBuf)]) -> Option<String> {
     ))
 }
 
-fn summary(dir: &Path) -> Option<serde_json::Value> {
-    crate::scenario::run::read_summary(dir)
+/// A run folder's `summary.json`, `None` if absent or unreadable.
+fn summary(dir: &Path) -> Option<RunSummary> {
+    RunFolder::open(dir).ok()?.summary().ok()
 }
 
-fn int(v: &serde_json::Value, k: &str) -> String {
-    v.get(k)
-        .and_then(|x| x.as_u64())
-        .map_or("—".into(), |x| x.to_string())
+fn int<T: std::fmt::Display>(x: Option<T>) -> String {
+    x.map_or("—".into(), |x| x.to_string())
 }
 
-fn num(v: &serde_json::Value, k: &str) -> String {
-    match v.get(k).and_then(|x| x.as_f64()) {
+fn num(x: impl Into<Option<f64>>) -> String {
+    match x.into() {
         Some(x) => format!("{x:.3}"),
         None => "—".into(),
     }
@@ -865,7 +854,7 @@ fn preflow_line(s: &Scenario, runs: &[(String, PathBuf)]) -> Option<String> {
         .iter()
         .filter(|(_, d)| d.join("summary.json").exists())
         .filter_map(|(label, d)| {
-            let m = crate::scenario::run::preflow_metrics(s, d).ok()?;
+            let m = RunFolder::open(d).ok()?.preflow_metrics().ok()?;
             Some(format!(
                 "{}cracks {}, failed-zone depth {:.2} mm deepest, {:.2} mm mean over the sectors, \
                  depth ratio h/H {:.2}, V-shape ratio {:.2}",
@@ -948,17 +937,17 @@ pub fn report_text(out: &Path, quick_mode: bool) -> String {
                         } else {
                             label.clone()
                         },
-                        num(&v, "produced_mass_g"),
-                        num(&v, "produced_mass_preflow_g"),
-                        v["bonds_broken_tension"],
-                        v["bonds_broken_shear"],
-                        int(&v, "breaks_near_sigma_h"),
-                        int(&v, "breaks_near_sigma_H"),
-                        num(&v, "v_shape_ratio"),
-                        num(&v, "failed_zone_depth_max_mm"),
-                        num(&v, "depth_ratio_h_H"),
-                        num(&v, "plastic_width_mm"),
-                        num(&v, "onset_time_s"),
+                        num(v.produced_mass_g),
+                        num(v.produced_mass_preflow_g),
+                        v.bonds_broken_tension,
+                        v.bonds_broken_shear,
+                        v.metrics.breaks_near_sigma_h,
+                        v.metrics.breaks_near_sigma_big_h,
+                        num(v.metrics.v_shape_ratio),
+                        num(v.metrics.failed_zone_depth_max_mm),
+                        num(v.metrics.depth_ratio_h_big_h),
+                        num(v.metrics.plastic_width_mm),
+                        num(v.metrics.onset_time_s),
                     );
                 }
                 None => {
@@ -1010,7 +999,7 @@ pub fn report_text(out: &Path, quick_mode: bool) -> String {
             let (e, t) = risnes_thickness(&s, p0, TABLE1_STRENGTH);
             let (c2, phi2) = table2_strength();
             let (e2, t2) = risnes_thickness(&s, p0, (c2, phi2));
-            let dem = summary(&dir).and_then(|v| v["plastic_width_mm"].as_f64());
+            let dem = summary(&dir).and_then(|v| v.metrics.plastic_width_mm);
             let ratio = |x: f64| dem.map_or("—".to_string(), |d| format!("{:.2}", d / x));
             let _ = writeln!(
                 r,
@@ -1157,18 +1146,20 @@ mod tests {
             std::fs::create_dir_all(p.parent().unwrap()).unwrap();
             std::fs::write(p, t).unwrap();
         };
+        // A committed run's summary with the wall time under test.
+        let summary = |t: f64| {
+            let mut s: RunSummary =
+                serde_json::from_str(include_str!("../../docs/reproduction/twc-dry/summary.json"))
+                    .unwrap();
+            s.wall_time_s = t;
+            s.to_json()
+        };
         let single = root.join("single");
-        write(single.join("summary.json"), r#"{"wall_time_s": 12.5}"#);
+        write(single.join("summary.json"), &summary(12.5));
         assert_eq!(runs_wall_time(&single), 12.5);
         let sweep = root.join("sweep");
-        write(
-            sweep.join("a").join("summary.json"),
-            r#"{"wall_time_s": 100.25}"#,
-        );
-        write(
-            sweep.join("b").join("summary.json"),
-            r#"{"wall_time_s": 3.5}"#,
-        );
+        write(sweep.join("a").join("summary.json"), &summary(100.25));
+        write(sweep.join("b").join("summary.json"), &summary(3.5));
         write(sweep.join("c").join("checkpoint.bin"), "x");
         assert_eq!(runs_wall_time(&sweep), 103.75);
         let _ = std::fs::remove_dir_all(&root);

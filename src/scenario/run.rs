@@ -24,7 +24,7 @@ use crate::output::breakout::{
 use crate::output::plot::{draw_all, AnalyticalCurves, BreakPhases, RunFigures};
 use crate::output::vtk::VtkSeries;
 use crate::output::{BallsFrame, BondsFrame, BreakPoint, GridFrame, RingProfile, SeriesRow};
-use crate::run_folder::{RunSummary, StageSeconds};
+use crate::run_folder::{RunFolder, RunSummary, StageSeconds};
 use crate::specimen::{self, Specimen};
 
 /// Errors of a run; each says what to do.
@@ -218,9 +218,7 @@ fn refuse_non_empty(out: &Path) -> Result<(), RunError> {
 
 /// Continues the run in `dir` from its last checkpoint (for a sweep: every unfinished case).
 pub fn resume(dir: &Path, opts: &RunOptions) -> Result<RunSummary, RunError> {
-    let sp = dir.join("scenario.toml");
-    let text = std::fs::read_to_string(&sp).map_err(io(&sp))?;
-    let scn = Scenario::from_toml(&text)?;
+    let scn = RunFolder::open(dir)?.scenario()?;
     if scn.sweep.is_some() {
         let mut last = None;
         for (sub, case) in scn.expand()? {
@@ -771,6 +769,9 @@ fn breakout_metrics(
                     produced_mass_g: r.produced_mass_g,
                     produced_count: r.produced_count,
                     sanding_rate_g_s: r.sanding_rate_g_s,
+                    bonds_broken_tension: r.bonds_broken_tension,
+                    bonds_broken_shear: r.bonds_broken_shear,
+                    dt_s: r.dt_s,
                 })
                 .collect()
         })
@@ -942,7 +943,7 @@ fn file_hole_frame(scn: &Scenario) -> HoleFrame {
 /// Every tension and shear break of a run folder's `breaks.csv`, from preparation on
 /// (removal events are not breaks of the rock). A mode other than `tension`, `shear` or
 /// `removal` is refused, naming the file and the row.
-fn read_all_breaks(dir: &Path) -> Result<Vec<BreakPoint>, RunError> {
+pub(crate) fn read_all_breaks(dir: &Path) -> Result<Vec<BreakPoint>, RunError> {
     use crate::output::table::read_csv;
     #[derive(Deserialize)]
     struct Br {
@@ -977,48 +978,126 @@ fn read_all_breaks(dir: &Path) -> Result<Vec<BreakPoint>, RunError> {
     Ok(out)
 }
 
-/// The tension and shear breaks of a run folder's `breaks.csv` since drilling began
-/// (`drill_time_s` of its `summary.json`; those from loading the specimen are left out).
-fn read_breaks(dir: &Path) -> Result<Vec<BreakPoint>, RunError> {
-    let t_drill = summary_number(dir, "drill_time_s").unwrap_or(0.0);
-    let mut breaks = read_all_breaks(dir)?;
-    breaks.retain(|b| b.time >= t_drill);
-    Ok(breaks)
-}
-
-/// Metrics of `summary.json` that [`reanalyse`] keeps: they need the balls, the rings or the
-/// series, which a run folder holds only in part (no final ball positions without VTK).
-const KEPT_METRICS: [&str; 4] = [
-    "wellbore_ellipse",
-    "plastic_width_mm",
-    "onset_time_s",
-    "onset_load_step",
-];
-
 /// Equal to 1e-9 relative: `breaks.csv` keeps positions in mm as decimal text, so a metric
 /// re-made from it can differ from the run's own in the last digits.
 fn close(a: f64, b: f64) -> bool {
     a == b || (a - b).abs() <= 1e-9 * a.abs().max(b.abs())
 }
 
-/// The same JSON value up to [`close`] numbers.
-fn same_figure(a: &serde_json::Value, b: &serde_json::Value) -> bool {
-    use serde_json::Value as J;
-    match (a, b) {
-        (J::Number(x), J::Number(y)) => match (x.as_f64(), y.as_f64()) {
-            (Some(x), Some(y)) => close(x, y),
-            _ => x == y,
-        },
-        (J::Array(x), J::Array(y)) => {
-            x.len() == y.len() && x.iter().zip(y).all(|(a, b)| same_figure(a, b))
-        }
-        (J::Object(x), J::Object(y)) => {
-            x.len() == y.len()
-                && x.iter()
-                    .all(|(k, a)| y.get(k).is_some_and(|b| same_figure(a, b)))
-        }
-        _ => a == b,
+/// The same figure up to [`close`] numbers.
+trait SameFigure {
+    fn same(&self, other: &Self) -> bool;
+}
+
+impl SameFigure for f64 {
+    fn same(&self, other: &Self) -> bool {
+        close(*self, *other)
     }
+}
+
+impl SameFigure for Option<f64> {
+    fn same(&self, other: &Self) -> bool {
+        match (self, other) {
+            (Some(a), Some(b)) => close(*a, *b),
+            (a, b) => a == b,
+        }
+    }
+}
+
+impl SameFigure for Vec<f64> {
+    fn same(&self, other: &Self) -> bool {
+        self.len() == other.len() && self.iter().zip(other).all(|(a, b)| close(*a, *b))
+    }
+}
+
+impl SameFigure for usize {
+    fn same(&self, other: &Self) -> bool {
+        self == other
+    }
+}
+
+impl SameFigure for crate::output::breakout::AngularDistribution {
+    fn same(&self, other: &Self) -> bool {
+        self == other
+    }
+}
+
+/// Brings the metrics that come from the broken bonds alone in `old` to `new`'s, keeping
+/// every value that is the [`SameFigure`]; the ellipse, plastic width and onset need the
+/// balls, the rings or the series, which a run folder holds only in part, and are kept.
+/// Returns whether a value changed.
+fn renew_break_metrics(old: &mut BreakoutMetrics, new: BreakoutMetrics) -> bool {
+    fn renew<T: SameFigure>(old: &mut T, new: T, changed: &mut bool) {
+        if !old.same(&new) {
+            *old = new;
+            *changed = true;
+        }
+    }
+    let mut c = false;
+    renew(&mut old.n_breaks, new.n_breaks, &mut c);
+    renew(
+        &mut old.failed_zone_depth_mm,
+        new.failed_zone_depth_mm,
+        &mut c,
+    );
+    renew(
+        &mut old.failed_zone_depth_max_mm,
+        new.failed_zone_depth_max_mm,
+        &mut c,
+    );
+    renew(
+        &mut old.failed_zone_depth_mean_mm,
+        new.failed_zone_depth_mean_mm,
+        &mut c,
+    );
+    renew(
+        &mut old.angular_distribution,
+        new.angular_distribution,
+        &mut c,
+    );
+    renew(
+        &mut old.breakout_azimuth_deg,
+        new.breakout_azimuth_deg,
+        &mut c,
+    );
+    renew(
+        &mut old.breakout_axis_strength,
+        new.breakout_axis_strength,
+        &mut c,
+    );
+    renew(&mut old.breakout_width_deg, new.breakout_width_deg, &mut c);
+    renew(
+        &mut old.breakout_azimuth_counts_deg,
+        new.breakout_azimuth_counts_deg,
+        &mut c,
+    );
+    renew(
+        &mut old.breakout_axis_strength_counts,
+        new.breakout_axis_strength_counts,
+        &mut c,
+    );
+    renew(
+        &mut old.breakout_width_counts_deg,
+        new.breakout_width_counts_deg,
+        &mut c,
+    );
+    renew(
+        &mut old.depth_ratio_h_big_h,
+        new.depth_ratio_h_big_h,
+        &mut c,
+    );
+    renew(
+        &mut old.breaks_near_sigma_h,
+        new.breaks_near_sigma_h,
+        &mut c,
+    );
+    renew(
+        &mut old.breaks_near_sigma_big_h,
+        new.breaks_near_sigma_big_h,
+        &mut c,
+    );
+    renew(&mut old.v_shape_ratio, new.v_shape_ratio, &mut c);
+    c
 }
 
 /// Re-computes the metrics that come from the broken bonds alone (failed-zone depth,
@@ -1030,28 +1109,14 @@ fn same_figure(a: &serde_json::Value, b: &serde_json::Value) -> bool {
 /// builds are brought up to date when a definition changes (`sanding reproduce`, which
 /// calls this before it writes its report). Returns whether a file changed.
 pub fn reanalyse(scn: &Scenario, dir: &Path) -> Result<bool, RunError> {
-    let sp = dir.join("summary.json");
-    let text = std::fs::read_to_string(&sp).map_err(io(&sp))?;
-    let mut v: serde_json::Value = serde_json::from_str(&text)
-        .map_err(|e| RunError::Refused(format!("{}: {e}", sp.display())))?;
-    let breaks = read_breaks(dir)?;
+    let folder = RunFolder::open(dir)?;
+    let mut summary = folder.summary()?;
+    let breaks = folder.breaks_since_drilling()?;
     let metrics = |upto: f64| break_metrics(scn, &breaks, upto);
-    let mv = serde_json::to_value(metrics(f64::INFINITY)).expect("metrics serialise");
-    let mut changed = false;
-    if let (Some(o), Some(mo)) = (v.as_object_mut(), mv.as_object()) {
-        for (k, x) in mo
-            .iter()
-            .filter(|(k, _)| !KEPT_METRICS.contains(&k.as_str()))
-        {
-            if !o.get(k).is_some_and(|old| same_figure(old, x)) {
-                o.insert(k.clone(), x.clone());
-                changed = true;
-            }
-        }
-    }
+    let mut changed = renew_break_metrics(&mut summary.metrics, metrics(f64::INFINITY));
     if changed {
-        let text = serde_json::to_string_pretty(&v).expect("json");
-        write_atomic(&sp, text.as_bytes()).map_err(io(&sp))?;
+        let sp = dir.join("summary.json");
+        write_atomic(&sp, summary.to_json().as_bytes()).map_err(io(&sp))?;
     }
     // breakout.csv: keep time, load step and plastic width; re-make the columns between.
     let bp = dir.join("breakout.csv");
@@ -1068,7 +1133,7 @@ pub fn reanalyse(scn: &Scenario, dir: &Path) -> Result<bool, RunError> {
                 })?;
                 // The row was written at the end of its iteration: the breaks of its steps,
                 // not those of the next step, which carry `t` itself.
-                let fields = breakout_break_fields(&metrics(before(dir, t)));
+                let fields = breakout_break_fields(&metrics(folder.before(t)));
                 let same = fields.split(',').zip(&f[2..8]).all(|(a, b)| {
                     a == *b
                         || matches!((a.parse::<f64>(), b.parse::<f64>()),
@@ -1092,7 +1157,7 @@ pub fn reanalyse(scn: &Scenario, dir: &Path) -> Result<bool, RunError> {
 }
 
 /// The break-derived metrics of `breaks` (since drilling) up to simulated time `upto` (s).
-fn break_metrics(scn: &Scenario, breaks: &[BreakPoint], upto: f64) -> BreakoutMetrics {
+pub(crate) fn break_metrics(scn: &Scenario, breaks: &[BreakPoint], upto: f64) -> BreakoutMetrics {
     let b: Vec<BreakPoint> = breaks.iter().filter(|b| b.time <= upto).cloned().collect();
     compute(&MetricsInput {
         hole: file_hole_frame(scn),
@@ -1104,81 +1169,21 @@ fn break_metrics(scn: &Scenario, breaks: &[BreakPoint], upto: f64) -> BreakoutMe
     })
 }
 
-/// Simulated time (s) at which the coupled flow of a run folder began: `flow_start_time_s`
-/// of its `summary.json`, or for runs of older builds its first `series.csv` record (written
-/// at the end of the first iteration) less one iteration, `flow.dem_steps_per_iteration` ×
-/// that record's Δt (exact to rounding: the iteration runs at one Δt). `None` without a flow
-/// record (a dry run, or one stopped before its first iteration ended).
-pub fn flow_start_time_s(scn: &Scenario, dir: &Path) -> Option<f64> {
-    if let Some(t) = summary_number(dir, "flow_start_time_s") {
-        return Some(t);
-    }
-    #[derive(Deserialize)]
-    struct Row {
-        time_s: f64,
-        dt_s: f64,
-    }
-    let rows: Vec<Row> = crate::output::table::read_csv(&dir.join("series.csv")).ok()?;
-    let first = rows.first()?;
-    Some(first.time_s - scn.flow.dem_steps_per_iteration as f64 * first.dt_s)
-}
-
-/// A run folder's `summary.json` as JSON, `None` if absent or unreadable.
-pub fn read_summary(dir: &Path) -> Option<serde_json::Value> {
-    serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).ok()?).ok()
-}
-
-fn summary_number(dir: &Path, key: &str) -> Option<f64> {
-    read_summary(dir)?[key].as_f64()
-}
-
-/// The break-derived metrics of a finished run folder before its flow began: the cracks of
-/// drilling and of the equilibrium cycles after it, which is what the paper's "dry" plastic
-/// thickness measures (§4.3: 3 mm isotropic, 8 mm anisotropic; docs/physics.md §8.1 S4). The paper
-/// gives these dry figures and says the zone grows once flow starts; the end-of-run metrics of
-/// `summary.json` include that growth. A dry run counts every break since drilling; a run
-/// with flow but no flow record is refused. Ellipse, plastic width and onset are not made
-/// here (`None`).
-pub fn preflow_metrics(scn: &Scenario, dir: &Path) -> Result<BreakoutMetrics, RunError> {
-    if !scn.flow.enabled {
-        return metrics_upto(scn, dir, f64::INFINITY);
-    }
-    let t0 = flow_start_time_s(scn, dir).ok_or_else(|| {
-        RunError::Refused(format!(
-            "{}: no flow start time (summary.json or series.csv) for the pre-flow cracks",
-            dir.display()
-        ))
-    })?;
-    metrics_upto(scn, dir, before(dir, t0))
-}
-
-/// A time bound that takes the breaks of the DEM steps before simulated time `t` and none
-/// from the step that starts at `t`: a break is stamped with the time at the start of its
-/// step, so those of the step starting at `t` carry `t` itself. Half the run's Δt below `t`.
-pub fn before(dir: &Path, t: f64) -> f64 {
-    t - 0.5 * summary_number(dir, "dt_s").unwrap_or(0.0)
-}
-
-/// The break-derived metrics of a run folder from the breaks since drilling up to simulated
-/// time `upto` (s), inclusive (see [`before`] for a bound at a record's time).
-pub fn metrics_upto(scn: &Scenario, dir: &Path, upto: f64) -> Result<BreakoutMetrics, RunError> {
-    Ok(break_metrics(scn, &read_breaks(dir)?, upto))
-}
-
 /// Draws every figure of a run folder from its written files (`sanding plot DIR`).
 pub fn figures(scn: &Scenario, dir: &Path) -> Result<Vec<PathBuf>, RunError> {
-    use crate::output::table::{read_csv, ring_profiles};
-    let series: Vec<SeriesRow> = read_csv(&dir.join("series.csv"))?;
-    let breaks = read_all_breaks(dir)?;
+    use crate::output::table::ring_profiles;
+    let folder = RunFolder::open(dir)?;
+    let series = folder.series()?;
+    let breaks = folder.breaks()?;
     // Without a drilling time (older folders) nothing is called preparation.
-    let phases = summary_number(dir, "drill_time_s").map(|drill_start_s| BreakPhases {
+    let drill = folder.summary().ok().and_then(|s| s.drill_time_s);
+    let phases = drill.map(|drill_start_s| BreakPhases {
         drill_start_s,
-        flow_start_s: flow_start_time_s(scn, dir).unwrap_or(f64::INFINITY),
+        flow_start_s: folder.flow_start_time_s().unwrap_or(f64::INFINITY),
     });
     let hole = scn.loading.hole_radius_mm * 1e-3;
     let axis = hole_axis(scn);
-    let ring_rows: Vec<crate::output::table::RingRow> =
-        read_csv(&dir.join("rings.csv")).unwrap_or_default();
+    let ring_rows = folder.rings().unwrap_or_default();
     let rings = ring_profiles(&ring_rows);
     let height = match scn.specimen.shape {
         ShapeKind::Box => scn.specimen.size_z_mm,
@@ -1193,8 +1198,7 @@ pub fn figures(scn: &Scenario, dir: &Path) -> Result<Vec<PathBuf>, RunError> {
         fp.r_inner = hole;
         fp.center = axis.to_array();
         fp.height = height;
-        let rows: Vec<crate::output::table::BlockRow> =
-            read_csv(&dir.join("blocks.csv")).unwrap_or_default();
+        let rows = folder.blocks().unwrap_or_default();
         // The last iteration's rows only.
         let last = rows.last().map_or(0.0, |r| r.time_s);
         let rows: Vec<_> = rows.into_iter().filter(|r| r.time_s == last).collect();

@@ -230,6 +230,7 @@ fn onset_is_the_first_row_above_threshold() {
         produced_mass_g: m,
         produced_count: 0,
         sanding_rate_g_s: f64::NAN,
+        ..SeriesRow::default()
     };
     let s = vec![
         row(0.0, 0, 0.0),

@@ -43,6 +43,7 @@ pub(crate) fn synthetic_series() -> Vec<SeriesRow> {
                 produced_mass_g: m,
                 produced_count: (m / 0.0001) as u64,
                 sanding_rate_g_s: f64::NAN,
+                ..SeriesRow::default()
             });
         }
         base += total * (1.0 - (-49.0f64 / 8.0).exp());
