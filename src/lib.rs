@@ -21,6 +21,7 @@
 //! | [`lab`] | the virtual laboratory: UCS, triaxial, envelope, calibration |
 //! | [`scenario`] | the TOML scenario schema, presets, validation, the run driver, the specimen cache |
 //! | [`output`] | CSV tables, VTK for ParaView, figures, breakout metrics |
+//! | [`run_folder`] | the files of a run folder as types, and `RunFolder`, their one reader |
 //! | [`reproduce`] | the paper's cases and the report |
 //! | [`bench`](mod@bench) | the stepping benchmark of `sanding bench`: timing, packing files, the LIGGGHTS comparison |
 //! | [`fsutil`], [`units`] | atomic writes; unit conversions |
@@ -40,6 +41,7 @@ pub mod lab;
 pub mod measure;
 pub mod output;
 pub mod reproduce;
+pub mod run_folder;
 pub mod scenario;
 pub mod specimen;
 pub mod units;
