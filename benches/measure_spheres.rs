@@ -31,6 +31,7 @@ fn main() {
         pos: &sp.pos,
         vel: &sp.vel,
         radius: &sp.rad,
+        id: &(0..sp.pos.len() as u64).collect::<Vec<u64>>(),
     };
     let set = MeasureSet::new(grid_spheres(size, 18, 18, 3e-3), MeasureOptions::default());
     println!(

@@ -26,6 +26,7 @@
 //! | [`batch`] | batches of runs: a base scenario, overrides and seeds, restartable, `batch.csv` |
 //! | [`cancel`] | the stop token a run checks at its checkpointable points |
 //! | [`bench`](mod@bench) | the stepping benchmark of `sanding bench`: timing, packing files, the LIGGGHTS comparison |
+//! | [`exact`] | exact, order-independent sums of `f64` (global sums over balls) |
 //! | [`fsutil`], [`units`] | atomic writes; unit conversions |
 //!
 //! Data flows one way: [`scenario`] → [`specimen`] → [`dem`] ⇄ [`coupling`] ⇄ [`flow`] →
@@ -38,6 +39,7 @@ pub mod bench;
 pub mod cancel;
 pub mod coupling;
 pub mod dem;
+pub mod exact;
 pub mod flow;
 pub mod fsutil;
 pub mod lab;

@@ -194,7 +194,7 @@ fn golden_forces_after_n_steps() {
     close(&snap, &golden, 0.0, "golden");
 }
 
-fn run_with_threads(threads: usize, f: impl FnOnce() -> Simulation + Send) -> Simulation {
+fn run_with_threads<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T {
     rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
@@ -321,6 +321,87 @@ fn fused_and_split_stages_are_bit_identical() {
         "{:?}",
         split.times
     );
+}
+
+/// Results do not depend on memory layout: the same balls put in a random memory order
+/// and then re-sorted at every neighbour-list rebuild, on 1 and 2 threads, end with the
+/// same state, break log and wall stresses, bit for bit, as the untouched run. The script
+/// has a servo wall (exact wall sums), a wall moving in, bond breaks, gravity, body forces,
+/// the equilibrium ratio, and a deletion.
+#[test]
+fn any_memory_order_gives_the_same_results() {
+    use rand::seq::SliceRandom;
+    let base = {
+        let mut s = squeezed_bonded(13);
+        let servo = Servo {
+            max_speed: 0.5,
+            ..Servo::new(5e6)
+        };
+        s.walls[0] = s.walls[0].clone().with_servo(servo).unwrap();
+        s.params.gravity = DVec3::new(0.0, 0.0, -9.81);
+        let mut rng = Pcg64::seed_from_u64(6);
+        for f in &mut s.particles.body_force {
+            *f = DVec3::new(rng.gen_range(-1e-3..1e-3), 0.0, rng.gen_range(0.0..1e-3));
+        }
+        s.update_timestep();
+        s
+    };
+    let run = |shuffle: bool, threads: usize| {
+        run_with_threads(threads, || {
+            let mut s = base.clone();
+            if shuffle {
+                let mut order: Vec<u32> = (0..s.particles.len() as u32).collect();
+                order.shuffle(&mut Pcg64::seed_from_u64(8));
+                s.reorder(&order).unwrap();
+                s.set_reorder_every(1);
+            }
+            let mut ratios = Vec::new();
+            let mut stresses = Vec::new();
+            for k in 0..400u64 {
+                if k == 200 {
+                    let n = s.particles.len();
+                    let mask: Vec<bool> = (0..n).map(|i| s.particles.id[i] % 13 == 5).collect();
+                    s.delete_balls(&mask).unwrap();
+                }
+                s.step().unwrap();
+                if k % 20 == 0 {
+                    let r = s.equilibrium_ratio();
+                    ratios.push((r.mean.to_bits(), r.max.to_bits()));
+                }
+                stresses.push(
+                    s.walls
+                        .iter()
+                        .map(|w| w.stress.to_bits())
+                        .collect::<Vec<_>>(),
+                );
+            }
+            let breaks: Vec<_> = s
+                .breaks
+                .iter()
+                .map(|b| (b.step, b.id_a, b.id_b, b.point.to_array().map(f64::to_bits)))
+                .collect();
+            (
+                s.state_hash(),
+                breaks,
+                ratios,
+                stresses,
+                s.particles.total_true_mass().to_bits(),
+            )
+        })
+    };
+    let plain = run(false, 1);
+    assert!(plain.1.len() > 10, "the script should break bonds");
+    for threads in [1, 2] {
+        let shuffled = run(true, threads);
+        assert_eq!(shuffled.0, plain.0, "state hash, {threads} thread(s)");
+        assert!(shuffled.1 == plain.1, "break log, {threads} thread(s)");
+        assert_eq!(
+            shuffled.2, plain.2,
+            "equilibrium ratio, {threads} thread(s)"
+        );
+        assert!(shuffled.3 == plain.3, "wall stresses, {threads} thread(s)");
+        assert_eq!(shuffled.4, plain.4, "total mass, {threads} thread(s)");
+    }
 }
 
 /// A state file of another version, or a truncated one, is refused with a clear message.

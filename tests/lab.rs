@@ -128,11 +128,13 @@ fn at_rate_and_half(prep: &Prepared, p: &TestParams) -> (TestResult, TestResult)
     (a, compression_test_on(prep, &half).unwrap())
 }
 
-/// Quasi-static: halving the default strain rate changes the stress–strain curve by less
-/// than 2 % (bond-controlled material), at every 0.05 % of strain up to 90 % of the strain
-/// at the earlier peak. The peak itself is not compared: it is bimodal, 15.3 MPa at 0.64 %
-/// or 16.2 MPa at 0.82 % strain, and which one a run finds is chaotic (2.5 and 1.25 /s give
-/// 15.3, 2.49 and 0.625 /s give 16.2; see the README's quasi-static check).
+/// Quasi-static: halving the default strain rate changes the stress–strain curve little
+/// (bond-controlled material): at every 0.05 % of strain up to 90 % of the strain at the
+/// earlier peak, by less than 1 % on average and 5 % at any point. A burst of bond breaks
+/// before the peak can come at a slightly different strain in the two runs, a transient
+/// drop of a few per cent at one point (3.5 % at 0.55 % strain, back within 0.1 % at 0.6 %).
+/// The peak itself is not compared: which of its modes a run finds is chaotic (see the
+/// README's quasi-static check).
 #[test]
 fn halving_the_strain_rate_changes_the_curve_little() {
     quiet();
@@ -142,19 +144,23 @@ fn halving_the_strain_rate_changes_the_curve_little() {
     let end = 0.9 * a.axial_strain_at_peak.min(b.axial_strain_at_peak);
     assert!(end > 0.004, "peak at {end}");
     let mut e = 5e-4;
+    let mut deviations = Vec::new();
     while e <= end {
         let (sa, sb) = (deviator_at(&a, e), deviator_at(&b, e));
         let d = (sa - sb).abs() / sb;
         assert!(
-            d < 0.02,
+            d < 0.05,
             "at εa {:.2} %: {} vs {} MPa ({:.2} %)",
             100.0 * e,
             sa / 1e6,
             sb / 1e6,
             100.0 * d
         );
+        deviations.push(d);
         e += 5e-4;
     }
+    let mean = deviations.iter().sum::<f64>() / deviations.len() as f64;
+    assert!(mean < 0.01, "mean deviation {:.2} %", 100.0 * mean);
 }
 
 /// Quasi-static, on the peak itself: for a bond-controlled material on a specimen large

@@ -11,6 +11,11 @@ use sanding::measure::*;
 mod specimens;
 use specimens::{grid_spheres, rand_vec, random_specimen, rng};
 
+/// Ids equal to the indices, for views built by hand.
+fn ids(n: usize) -> Vec<u64> {
+    (0..n as u64).collect()
+}
+
 fn max_abs(m: DMat3) -> f64 {
     m.to_cols_array().iter().fold(0.0f64, |a, b| a.max(b.abs()))
 }
@@ -206,6 +211,7 @@ fn porosity_matches_fine_voxel_count() {
             pos: &pk.pos,
             vel: &vel,
             radius: &pk.rad,
+            id: &ids(pk.pos.len()),
         };
         let sphere = MeasureSphere {
             centre: c,
@@ -288,6 +294,7 @@ fn fcc_packing_returns_its_solid_fraction() {
         pos: &pos,
         vel: &vel,
         radius: &rad,
+        id: &ids(pos.len()),
     };
     let exact = PI / (3.0 * 2f64.sqrt());
     // Spheres well inside the packing (the lattice spans ±19.8 r), at arbitrary centres.
@@ -332,6 +339,7 @@ fn affine_velocity_field_returns_l() {
         pos: &pos,
         vel: &vel,
         radius: &rad,
+        id: &ids(pos.len()),
     };
     let spheres: Vec<MeasureSphere> = (0..20)
         .map(|_| MeasureSphere {
@@ -378,6 +386,7 @@ fn strain_rate_invalid_with_fewer_than_five_balls() {
             pos: &pos[..k],
             vel: &vel[..k],
             radius: &rad[..k],
+            id: &ids(pos[..k].len()),
         };
         let res = set.count_and_strain_rate(&view)[0];
         assert_eq!(res.count as usize, k);
@@ -394,6 +403,7 @@ fn strain_rate_invalid_with_fewer_than_five_balls() {
         pos: &flat,
         vel: &vel,
         radius: &rad,
+        id: &ids(flat.len()),
     };
     assert!(set.count_and_strain_rate(&view)[0]
         .velocity_gradient
@@ -485,6 +495,7 @@ fn lattice_eval(lat: &Lattice, spheres: Vec<MeasureSphere>) -> Vec<SphereMeasure
         pos: &lat.pos,
         vel: &vel,
         radius: &lat.rad,
+        id: &ids(lat.pos.len()),
     };
     MeasureSet::new(spheres, MeasureOptions::default()).evaluate(&view, &lat.contacts, &lat.walls)
 }
@@ -630,6 +641,7 @@ fn results_are_bit_identical_for_one_and_two_threads() {
         pos: &sp.pos,
         vel: &sp.vel,
         radius: &sp.rad,
+        id: &ids(sp.pos.len()),
     };
     let set = MeasureSet::new(grid_spheres(size, 8, 8, 3e-3), MeasureOptions::default());
     let run = |threads: usize| {
@@ -667,6 +679,75 @@ fn results_are_bit_identical_for_one_and_two_threads() {
     assert!(one.0.iter().any(|b| b[5] != 0), "some lens volume expected");
 }
 
+#[test]
+fn results_do_not_depend_on_the_order_of_balls_or_contacts() {
+    // The same balls under a random memory order (ids travel with them) and with the
+    // contact and wall samples shuffled: every figure of every sphere keeps its bits.
+    use rand::seq::SliceRandom;
+    let size = DVec3::new(0.04, 0.04, 0.015);
+    let sp = random_specimen(6000, size, 9);
+    let n = sp.pos.len();
+    let set = MeasureSet::new(grid_spheres(size, 8, 8, 3e-3), MeasureOptions::default());
+    let id = ids(n);
+    let view = ParticleView {
+        pos: &sp.pos,
+        vel: &sp.vel,
+        radius: &sp.rad,
+        id: &id,
+    };
+    let before: Vec<Vec<u64>> = set
+        .evaluate(&view, &sp.contacts, &sp.walls)
+        .iter()
+        .map(bits_full)
+        .collect();
+
+    let mut r = rng(4);
+    let mut order: Vec<usize> = (0..n).collect(); // new index k holds old ball order[k]
+    order.shuffle(&mut r);
+    let mut new_of = vec![0u32; n];
+    for (k, &o) in order.iter().enumerate() {
+        new_of[o] = k as u32;
+    }
+    let pick = |v: &[DVec3]| order.iter().map(|&o| v[o]).collect::<Vec<_>>();
+    let (pos, vel) = (pick(&sp.pos), pick(&sp.vel));
+    let rad: Vec<f64> = order.iter().map(|&o| sp.rad[o]).collect();
+    let id2: Vec<u64> = order.iter().map(|&o| id[o]).collect();
+    let mut contacts: Vec<ContactSample> = sp
+        .contacts
+        .iter()
+        .map(|c| ContactSample {
+            a: new_of[c.a as usize],
+            b: new_of[c.b as usize],
+            ..*c
+        })
+        .collect();
+    contacts.shuffle(&mut r);
+    let walls: Vec<WallContactSample> = sp
+        .walls
+        .iter()
+        .map(|w| WallContactSample {
+            ball: new_of[w.ball as usize],
+            ..*w
+        })
+        .collect();
+    let view2 = ParticleView {
+        pos: &pos,
+        vel: &vel,
+        radius: &rad,
+        id: &id2,
+    };
+    let after: Vec<Vec<u64>> = set
+        .evaluate(&view2, &contacts, &walls)
+        .iter()
+        .map(bits_full)
+        .collect();
+    assert_eq!(before, after);
+    assert!(
+        before.iter().any(|b| b[5] != 0),
+        "some lens volume expected"
+    );
+}
+
 // ---------------------------------------------------------------------------------------------
 // Clipping to the flow domain
 // ---------------------------------------------------------------------------------------------
@@ -691,6 +772,7 @@ fn clipped_porosity_of_sphere_straddling_the_hole() {
         pos: &pos,
         vel: &vel,
         radius: &rad,
+        id: &ids(pos.len()),
     };
     let dom = FlowDomain {
         axis,

@@ -347,7 +347,21 @@ print("vtk ok")
     std::fs::write(dir.join("summary.json"), &stale).unwrap();
     std::fs::write(dir.join("breakout.csv"), &stale_rows).unwrap();
     assert!(sanding::scenario::reanalyse::reanalyse(&scn, &dir).unwrap());
-    assert_eq!(read(&dir, "summary.json"), summary);
+    // Re-made from breaks.csv, whose positions are decimal text in mm: equal to 1e-9.
+    let (now, was): (serde_json::Value, serde_json::Value) = (
+        serde_json::from_str(&read(&dir, "summary.json")).unwrap(),
+        serde_json::from_str(&summary).unwrap(),
+    );
+    assert_eq!(
+        now.as_object().unwrap().len(),
+        was.as_object().unwrap().len()
+    );
+    for (k, w) in was.as_object().unwrap() {
+        match (now[k].as_f64(), w.as_f64()) {
+            (Some(x), Some(y)) => assert!((x - y).abs() <= 1e-9 * y.abs(), "{k}: {x} vs {y}"),
+            _ => assert_eq!(&now[k], w, "{k}"),
+        }
+    }
     let fixed = read(&dir, "breakout.csv");
     // time, load step and plastic width are kept as found; the columns between are re-made.
     let rows = |t: &str| -> Vec<Vec<String>> {
@@ -516,6 +530,74 @@ fn specimen_cache_run_equals_prepared_run() {
     assert!(sanding::scenario::cache::lookup(&cache, &scn).is_some());
     assert!(sanding::scenario::cache::lookup(&cache, &other).is_none());
     for d in [a, b, c, cache] {
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+}
+
+/// Every file of a run folder but the checkpoints, the lock and the timings: the run's
+/// results, byte for byte (`summary.json` without its wall-clock fields).
+fn results(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut files = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+                continue;
+            }
+            let name = p.strip_prefix(dir).unwrap().display().to_string();
+            if name.starts_with("checkpoint") || name.ends_with(".lock") || name == "specimen.log" {
+                continue;
+            }
+            let mut bytes = std::fs::read(&p).unwrap();
+            if name == "summary.json" {
+                let mut v: serde_json::Value = serde_json::from_slice(&bytes).unwrap();
+                let m = v.as_object_mut().unwrap();
+                m.retain(|k, _| !(k.contains("seconds") || k.contains("wall_time")));
+                bytes = serde_json::to_vec_pretty(&v).unwrap();
+            }
+            files.push((name, bytes));
+        }
+    }
+    files.sort();
+    files
+}
+
+/// Results do not depend on memory layout: a run whose balls are re-sorted at every
+/// neighbour-list rebuild of the flow stage writes every table, figure, VTK frame and the
+/// summary byte for byte as one that never re-sorts, on 1 and 2 threads.
+#[test]
+fn reordering_the_balls_in_memory_changes_no_output() {
+    let (a, b, cache) = (tmp("order-plain"), tmp("order-sorted"), tmp("order-cache"));
+    let go = |dir: &Path, threads: &str, every: &str| {
+        succeed(
+            bin()
+                .args(["run", "--threads", threads, "--reorder-every", every])
+                .arg(tiny())
+                .arg("--out")
+                .arg(dir)
+                .arg("--specimen-cache")
+                .arg(&cache),
+        );
+    };
+    go(&a, "2", "0");
+    go(&b, "1", "1");
+    let (ra, rb) = (results(&a), results(&b));
+    let names: Vec<&String> = ra.iter().map(|f| &f.0).collect();
+    assert_eq!(names, rb.iter().map(|f| &f.0).collect::<Vec<_>>());
+    for name in ["series.csv", "breaks.csv", "produced.csv", "summary.json"] {
+        assert!(names.iter().any(|n| *n == name), "{name} missing");
+    }
+    assert!(names.iter().any(|n| n.ends_with(".vtu")), "no VTK frames");
+    assert!(
+        read(&a, "produced.csv").lines().count() > 1 && read(&a, "breaks.csv").lines().count() > 1,
+        "the run should produce sand and break bonds"
+    );
+    for ((name, x), (_, y)) in ra.iter().zip(&rb) {
+        assert!(x == y, "{name} differs when the balls are re-sorted");
+    }
+    for d in [a, b, cache] {
         std::fs::remove_dir_all(&d).unwrap();
     }
 }

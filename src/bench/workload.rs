@@ -18,6 +18,8 @@ use crate::scenario::Scenario;
 pub struct WorkloadResult {
     pub scenario: String,
     pub threads: usize,
+    /// Balls re-sorted in memory at every `reorder_every`-th neighbour rebuild (0: never).
+    pub reorder_every: u32,
     /// Balls at the start and at the end of the timed iterations.
     pub particles_start: usize,
     pub particles: usize,
@@ -63,16 +65,19 @@ pub fn run_workload(
     iterations: u64,
     cache: Option<&Path>,
     quiet: bool,
+    reorder_every: u32,
 ) -> Result<WorkloadResult, BenchError> {
     if iterations == 0 {
         return Err(BenchError::Option("--iterations must be at least 1".into()));
     }
     let spec = crate::scenario::run::prepare_specimen(scn, cache, quiet)?;
     let mut c = Coupled::new(spec, scn.coupling(), scn.schedule())?;
+    c.spec.sim.set_reorder_every(reorder_every);
     c.run_dry(scn.loading.preflow_steps)?;
 
     let mut dry = c.spec.sim.clone();
     dry.update_timestep();
+    dry.set_reorder_every(reorder_every);
     let balls0 = c.spec.sim.particles.len();
     let per_ball = |n: usize| n as f64 / balls0.max(1) as f64;
     let contacts_per_ball = per_ball(c.spec.sim.contact_count());
@@ -109,6 +114,7 @@ pub fn run_workload(
     Ok(WorkloadResult {
         scenario: name.into(),
         threads: rayon::current_num_threads(),
+        reorder_every,
         particles_start: balls0,
         particles: c.spec.sim.particles.len(),
         contacts_per_ball,

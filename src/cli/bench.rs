@@ -44,6 +44,7 @@ pub enum Model {
 ///
 ///   scenario              the preset's name or the file's stem
 ///   threads               worker threads
+///   reorder_every         balls re-sorted in memory every N-th neighbour rebuild (0: never)
 ///   particles_start       balls at the start of the timed iterations
 ///   particles             balls at their end (sand production removes balls)
 ///   contacts_per_ball     ball-ball contacts per ball at the start of the timed part
@@ -147,6 +148,10 @@ pub struct BenchArgs {
     /// stored there for the same seed, [material], [specimen] and [loading], or store it.
     #[arg(long, value_name = "DIR", requires = "workload")]
     specimen_cache: Option<PathBuf>,
+    /// Re-sort the balls in memory at every N-th neighbour-list rebuild (0: never), in the
+    /// coupled iterations and the flow-off stepping alike (with --preset or --scenario).
+    #[arg(long, value_name = "N", default_value_t = sanding::scenario::run::REORDER_EVERY)]
+    reorder_every: u32,
 }
 
 /// The options of the packing benchmark, refused with --preset or --scenario.
@@ -365,7 +370,14 @@ fn workload(a: BenchArgs) -> anyhow::Result<()> {
         if !a.json {
             eprintln!("preparing the specimen of {name} and its pre-flow steps...");
         }
-        run_workload(&scn, &name, iterations, a.specimen_cache.as_deref(), a.json)
+        run_workload(
+            &scn,
+            &name,
+            iterations,
+            a.specimen_cache.as_deref(),
+            a.json,
+            a.reorder_every,
+        )
     })?;
     if a.json {
         println!("{}", serde_json::to_string(&r)?);

@@ -52,6 +52,10 @@ pub struct RunArgs {
     /// A seed ensemble with these seeds, comma separated.
     #[arg(long, value_name = "K,K,...")]
     seed_list: Option<String>,
+    /// Re-sort the balls in memory at every N-th neighbour-list rebuild of the flow stage
+    /// (0: never), for speed; every output is the same for any N.
+    #[arg(long, value_name = "N", default_value_t = sanding::scenario::run::REORDER_EVERY)]
+    reorder_every: u32,
 }
 
 /// Continue a run from its last checkpoint.
@@ -73,6 +77,10 @@ pub struct ResumeArgs {
     /// when the newest is damaged. Both are checked: a damaged one is refused.
     #[arg(long)]
     previous: bool,
+    /// Re-sort the balls in memory at every N-th neighbour-list rebuild of the flow stage
+    /// (0: never), for speed; every output is the same for any N.
+    #[arg(long, value_name = "N", default_value_t = sanding::scenario::run::REORDER_EVERY)]
+    reorder_every: u32,
 }
 
 /// Validate a scenario file without running it.
@@ -184,6 +192,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
         specimen_cache: a.specimen_cache,
         cancel: super::stop_token(),
         force: a.force,
+        reorder_every: a.reorder_every,
         ..RunOptions::default()
     };
     let s = pool(a.threads)?.install(|| run::run(&scn, &out, &opts))?;
@@ -202,6 +211,7 @@ pub fn resume(a: ResumeArgs) -> anyhow::Result<()> {
         } else {
             Which::Newest
         },
+        reorder_every: a.reorder_every,
         ..RunOptions::default()
     };
     let s = pool(a.threads)?.install(|| run::resume(&a.dir, &opts))?;

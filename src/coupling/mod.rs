@@ -15,6 +15,7 @@ use glam::DVec2;
 use serde::{Deserialize, Serialize};
 
 use crate::dem::DemError;
+use crate::exact::ExactSum;
 use crate::flow::{
     BlockFlowState, BlockRates, DarcySolver, FlowError, FlowParams, Grid, PermeabilityParams,
     PorosityRateSource, PressureField, SeepageScale,
@@ -391,11 +392,7 @@ impl Coupled {
 
     fn view(&self) -> ParticleView<'_> {
         let p = &self.spec.sim.particles;
-        ParticleView {
-            pos: &p.pos,
-            vel: &p.vel,
-            radius: &p.radius,
-        }
+        ParticleView::of(p)
     }
 
     /// Balls in each block's measurement sphere now.
@@ -468,7 +465,8 @@ impl Coupled {
         if !any {
             return Ok((0.0, 0));
         }
-        let (mut mass, mut count) = (0.0, 0);
+        let (mut mass, mut count) = (ExactSum::new(), 0);
+        let listed = self.state.produced.len();
         for i in (0..p.len()).filter(|&i| remove[i]) {
             let id = p.id[i];
             let origin = self
@@ -485,11 +483,13 @@ impl Coupled {
                 origin,
                 preflow: !self.state.flow_on,
             });
-            mass += p.true_mass[i];
+            mass.add(p.true_mass[i]);
             count += 1;
         }
+        // In id order, so that produced.csv does not depend on the balls' memory order.
+        self.state.produced[listed..].sort_unstable_by_key(|g| g.id);
         sim.delete_balls(&remove)?;
-        Ok((mass, count))
+        Ok((mass.value(), count))
     }
 
     /// One coupling iteration (docs/physics.md §6.8): update k and φ from the blocks' spheres (after

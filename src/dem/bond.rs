@@ -227,3 +227,9 @@ pub struct BreakEvent {
     pub id_b: u64,
     pub mode: BreakMode,
 }
+
+/// Puts the events of one step in ball-id order, so that the log does not depend on the
+/// order the bonds are stored in (in place, no allocation).
+pub(crate) fn sort_by_ids(events: &mut [BreakEvent]) {
+    events.sort_unstable_by_key(|e| (e.id_a, e.id_b));
+}

@@ -7,12 +7,13 @@ use std::collections::HashSet;
 use glam::DVec3;
 use rand::Rng;
 
-use super::bond::{Bond, BondState, BreakEvent, BreakMode};
+use super::bond::{sort_by_ids, Bond, BondState, BreakEvent, BreakMode};
 use super::contact::series;
 use super::params::{positive, BondMaterial};
 use super::sim::{contact_point, Simulation};
 use super::step::Outputs;
 use super::DemError;
+use crate::exact::ExactSum;
 
 impl Simulation {
     /// Installs a parallel bond between balls `ia` and `ib` (indices) with radius multiplier
@@ -99,6 +100,9 @@ impl Simulation {
             })
             .map(|q| (q.a, q.b))
             .collect();
+        // The draw runs over the candidates in id order, so the chosen bonds and their
+        // multipliers do not depend on the balls' memory order (pairs are id-oriented).
+        cands.sort_unstable_by_key(|&(a, b)| (p.id[a as usize], p.id[b as usize]));
         let k = (fraction * cands.len() as f64).round() as usize;
         // Partial Fisher–Yates: the first k entries become a uniform random subset.
         for i in 0..k {
@@ -138,10 +142,10 @@ impl Simulation {
         }
         let mut new_index = vec![u32::MAX; n];
         let mut k = 0u32;
-        let mut mass = 0.0;
+        let mut mass = ExactSum::new();
         for i in 0..n {
             if remove[i] {
-                mass += self.particles.true_mass[i];
+                mass.add(self.particles.true_mass[i]);
             } else {
                 new_index[i] = k;
                 k += 1;
@@ -151,6 +155,7 @@ impl Simulation {
             return Ok(0.0);
         }
         let parts = &self.particles;
+        let logged = self.breaks.len();
         for bd in &self.bonds {
             if bd.is_intact() && (remove[bd.a as usize] || remove[bd.b as usize]) {
                 self.breaks.push(BreakEvent {
@@ -164,6 +169,7 @@ impl Simulation {
                 self.broken.count(BreakMode::Removal);
             }
         }
+        sort_by_ids(&mut self.breaks[logged..]);
         self.bonds
             .retain(|b| b.is_intact() && !remove[b.a as usize] && !remove[b.b as usize]);
         for b in &mut self.bonds {
@@ -181,7 +187,7 @@ impl Simulation {
         self.particles.retain(&keep);
         self.scratch.bond_inc_dirty = true;
         self.rebuild(Outputs::Zero);
-        Ok(mass)
+        Ok(mass.value())
     }
 
     /// Scales the stiffness of the marked balls by `factor` (drilling, docs/physics.md §4.4): their

@@ -15,9 +15,7 @@ impl Simulation {
     pub fn state_hash(&self) -> u64 {
         let mut h = Fnv::default();
         let p = &self.particles;
-        let mut order: Vec<usize> = (0..p.len()).collect();
-        order.sort_unstable_by_key(|&i| p.id[i]);
-        for &i in &order {
+        for i in p.id_order() {
             h.u64(p.id[i]);
             h.v(p.pos[i]);
             h.v(p.vel[i]);

@@ -399,9 +399,22 @@ pub fn build_pairs(
 /// A spatial order of the balls (by cell of a coarse grid, then by index): applying it
 /// keeps neighbours close in memory.
 pub fn spatial_order(parts: &Particles) -> Vec<u32> {
+    let (mut keys, mut order) = (Vec::new(), Vec::new());
+    spatial_order_into(parts, &mut keys, &mut order);
+    order
+}
+
+/// [`spatial_order`] into reused buffers: `keys` for the sort, the order into `order`.
+pub(crate) fn spatial_order_into(
+    parts: &Particles,
+    keys: &mut Vec<(u64, u32)>,
+    order: &mut Vec<u32>,
+) {
     let n = parts.len();
+    keys.clear();
+    order.clear();
     if n == 0 {
-        return Vec::new();
+        return;
     }
     let mut lo = DVec3::splat(f64::INFINITY);
     let mut hi = DVec3::splat(f64::NEG_INFINITY);
@@ -416,9 +429,9 @@ pub fn spatial_order(parts: &Particles) -> Vec<u32> {
         let (cx, cy, cz) = (c.x as u64, c.y as u64, c.z as u64);
         morton(cx) | (morton(cy) << 1) | (morton(cz) << 2)
     };
-    let mut order: Vec<(u64, u32)> = (0..n).map(|i| (key(parts.pos[i]), i as u32)).collect();
-    order.sort_unstable();
-    order.into_iter().map(|(_, i)| i).collect()
+    keys.extend((0..n).map(|i| (key(parts.pos[i]), i as u32)));
+    keys.par_sort_unstable();
+    order.extend(keys.iter().map(|&(_, i)| i));
 }
 
 /// Spreads the low 21 bits of `v` to every third bit (Morton interleave).

@@ -107,30 +107,49 @@ impl Particles {
         r(&mut self.friction, keep);
     }
 
-    /// Reorders the balls so that new index `k` holds old ball `order[k]`.
-    pub(crate) fn permute(&mut self, order: &[u32]) {
-        fn p<T: Copy>(v: &mut Vec<T>, order: &[u32]) {
-            let nv: Vec<T> = order.iter().map(|&o| v[o as usize]).collect();
-            *v = nv;
+    /// Reorders the balls so that new index `k` holds old ball `order[k]`, through reused
+    /// buffers (no allocation once they have grown).
+    pub(crate) fn permute(&mut self, order: &[u32], buf: &mut PermuteBuffers) {
+        fn p<T: Copy>(v: &mut Vec<T>, order: &[u32], tmp: &mut Vec<T>) {
+            tmp.clear();
+            tmp.extend(order.iter().map(|&o| v[o as usize]));
+            std::mem::swap(v, tmp);
         }
-        p(&mut self.id, order);
-        p(&mut self.pos, order);
-        p(&mut self.vel, order);
-        p(&mut self.omega, order);
-        p(&mut self.force, order);
-        p(&mut self.moment, order);
-        p(&mut self.body_force, order);
-        p(&mut self.radius, order);
-        p(&mut self.mass, order);
-        p(&mut self.inertia, order);
-        p(&mut self.true_mass, order);
-        p(&mut self.kn, order);
-        p(&mut self.ks, order);
-        p(&mut self.friction, order);
+        let (u, v, f) = (&mut buf.u64s, &mut buf.vecs, &mut buf.f64s);
+        p(&mut self.id, order, u);
+        p(&mut self.pos, order, v);
+        p(&mut self.vel, order, v);
+        p(&mut self.omega, order, v);
+        p(&mut self.force, order, v);
+        p(&mut self.moment, order, v);
+        p(&mut self.body_force, order, v);
+        p(&mut self.radius, order, f);
+        p(&mut self.mass, order, f);
+        p(&mut self.inertia, order, f);
+        p(&mut self.true_mass, order, f);
+        p(&mut self.kn, order, f);
+        p(&mut self.ks, order, f);
+        p(&mut self.friction, order, f);
     }
 
-    /// Total physical mass (kg), summed in index order.
-    pub fn total_true_mass(&self) -> f64 {
-        self.true_mass.iter().sum()
+    /// Ball indices in ascending id order: the order outputs list balls in, whatever the
+    /// memory order.
+    pub fn id_order(&self) -> Vec<usize> {
+        let mut order: Vec<usize> = (0..self.len()).collect();
+        order.sort_unstable_by_key(|&i| self.id[i]);
+        order
     }
+
+    /// Total physical mass (kg), summed exactly (independent of the balls' order).
+    pub fn total_true_mass(&self) -> f64 {
+        crate::exact::exact_sum(self.true_mass.iter().copied())
+    }
+}
+
+/// Spare arrays for [`Particles::permute`], one per element type.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct PermuteBuffers {
+    u64s: Vec<u64>,
+    vecs: Vec<DVec3>,
+    f64s: Vec<f64>,
 }

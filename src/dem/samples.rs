@@ -7,6 +7,7 @@ use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
 use super::sim::{contact_point, Simulation};
+use crate::exact::ExactSum;
 
 /// Ratio of unbalanced to contact force (docs/physics.md §4.3).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -71,28 +72,30 @@ impl Simulation {
     pub fn equilibrium_ratio(&self) -> EquilibriumRatio {
         let p = &self.particles;
         let n = p.len().max(1) as f64;
-        let (mut sum_u, mut max_u) = (0.0, 0.0f64);
+        // Exact sums: compaction stops on this ratio, so it must not depend on memory order.
+        let (mut sum_u, mut max_u) = (ExactSum::new(), 0.0f64);
         for f in &p.force {
             let l = f.length();
-            sum_u += l;
+            sum_u.add(l);
             max_u = max_u.max(l);
         }
-        let (mut sum_c, mut nc) = (0.0, 0usize);
+        let (mut sum_c, mut nc) = (ExactSum::new(), 0usize);
         for o in self.scratch.pair_out.iter().chain(&self.scratch.bond_out) {
             let l = o.f.length();
             if l > 0.0 {
-                sum_c += l;
+                sum_c.add(l);
                 nc += 1;
             }
         }
         for w in &self.walls {
             for &f in &w.cand_force {
                 if f > 0.0 {
-                    sum_c += f;
+                    sum_c.add(f);
                     nc += 1;
                 }
             }
         }
+        let (sum_u, sum_c) = (sum_u.value(), sum_c.value());
         if nc == 0 || sum_c == 0.0 {
             return EquilibriumRatio {
                 mean: if sum_u == 0.0 { 0.0 } else { f64::INFINITY },

@@ -8,9 +8,9 @@ use rand_pcg::Pcg64;
 use serde::{Deserialize, Serialize};
 
 use super::bond::{Bond, BreakEvent, BrokenCounts};
-use super::neighbours::{spatial_order, Incidence, NeighbourScratch, Pair, PairOut};
+use super::neighbours::{spatial_order_into, Incidence, NeighbourScratch, Pair, PairOut};
 use super::params::{positive, BallMaterial, DemParams};
-use super::particles::Particles;
+use super::particles::{Particles, PermuteBuffers};
 use super::step::{Outputs, StageTimes};
 use super::wall::Wall;
 use super::DemError;
@@ -27,6 +27,16 @@ pub(crate) struct Scratch {
     pub(crate) areas: Vec<f64>,
     pub(crate) bond_inc_dirty: bool,
     pub(crate) contacts: usize,
+    pub(crate) reorder: ReorderBuffers,
+}
+
+/// Reused buffers of a memory reorder ([`Simulation::reorder_spatially`]).
+#[derive(Clone, Debug, Default)]
+pub(crate) struct ReorderBuffers {
+    keys: Vec<(u64, u32)>,
+    order: Vec<u32>,
+    new_index: Vec<u32>,
+    permute: PermuteBuffers,
 }
 
 /// The whole DEM state: balls, pairs with contact history, bonds, walls, time and RNG.
@@ -62,6 +72,11 @@ pub struct Simulation {
     /// arrays instead of three), the split one says where that time goes. Not saved.
     #[serde(skip)]
     pub split_stages: bool,
+    /// Re-sort the balls in memory at every `reorder_every`-th neighbour-list rebuild
+    /// (0: never). Results do not depend on it, only speed does (docs/physics.md §1.6).
+    /// Not saved: a policy, not state.
+    #[serde(skip)]
+    pub(crate) reorder_every: u32,
 }
 
 impl Simulation {
@@ -86,6 +101,7 @@ impl Simulation {
             scratch: Scratch::default(),
             times: StageTimes::default(),
             split_stages: false,
+            reorder_every: 0,
         })
     }
 
@@ -236,25 +252,79 @@ impl Simulation {
     }
 
     /// Reorders the balls in memory along a space-filling curve for cache locality.
-    /// Ids, history and results are unchanged: sums follow ids, not indices.
+    /// Ids, history and results are unchanged: sums follow ids, not indices
+    /// (docs/physics.md §1.6). Ball indices held outside the engine become stale.
     pub fn reorder_spatially(&mut self) {
-        let order = spatial_order(&self.particles);
-        let mut new_index = vec![0u32; order.len()];
-        for (k, &o) in order.iter().enumerate() {
-            new_index[o as usize] = k as u32;
+        self.permute_spatially();
+        self.rebuild(Outputs::Zero);
+    }
+
+    /// Re-sorts the balls at every `k`-th neighbour-list rebuild from now on (0: never),
+    /// as LAMMPS's `atom_modify sort` does. For callers that hold no ball indices across
+    /// steps; results are the same for any `k`.
+    pub fn set_reorder_every(&mut self, k: u32) {
+        self.reorder_every = k;
+    }
+
+    /// Puts the balls in any memory order: new index `k` holds the ball now at `order[k]`.
+    /// Like [`Self::reorder_spatially`], it changes no result.
+    pub fn reorder(&mut self, order: &[u32]) -> Result<(), DemError> {
+        let n = self.particles.len();
+        let mut seen = vec![false; n];
+        for &o in order {
+            if (o as usize) >= n || std::mem::replace(&mut seen[o as usize], true) {
+                return Err(DemError::Invalid {
+                    field: "order".into(),
+                    message: format!("must be a permutation of 0..{n}"),
+                });
+            }
         }
-        self.particles.permute(&order);
+        if order.len() != n {
+            return Err(DemError::Invalid {
+                field: "order".into(),
+                message: format!("has {} entries for {n} balls", order.len()),
+            });
+        }
+        let mut r = std::mem::take(&mut self.scratch.reorder);
+        r.order.clear();
+        r.order.extend_from_slice(order);
+        self.apply_order(&mut r);
+        self.scratch.reorder = r;
+        self.rebuild(Outputs::Zero);
+        Ok(())
+    }
+
+    /// The permutation of [`Self::reorder_spatially`], with pairs and bonds renumbered;
+    /// the caller rebuilds the lists.
+    pub(crate) fn permute_spatially(&mut self) {
+        let mut r = std::mem::take(&mut self.scratch.reorder);
+        spatial_order_into(&self.particles, &mut r.keys, &mut r.order);
+        self.apply_order(&mut r);
+        self.scratch.reorder = r;
+    }
+
+    /// Applies `r.order` to the balls, and renumbers pairs and bonds.
+    fn apply_order(&mut self, r: &mut ReorderBuffers) {
+        r.new_index.clear();
+        r.new_index.resize(r.order.len(), 0);
+        for (k, &o) in r.order.iter().enumerate() {
+            r.new_index[o as usize] = k as u32;
+        }
+        self.particles.permute(&r.order, &mut r.permute);
+        let new_index = &r.new_index;
         for q in &mut self.pairs {
             q.a = new_index[q.a as usize];
             q.b = new_index[q.b as usize];
         }
         self.pairs.sort_unstable_by_key(|q| q.key());
+        // Bonds in ball-index order, so the bond pass walks memory in order.
         for b in &mut self.bonds {
             b.a = new_index[b.a as usize];
             b.b = new_index[b.b as usize];
         }
+        self.bonds
+            .sort_unstable_by_key(|b| (b.a.min(b.b), b.a.max(b.b)));
         self.scratch.bond_inc_dirty = true;
-        self.rebuild(Outputs::Zero);
     }
 }
 

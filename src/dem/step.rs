@@ -9,7 +9,7 @@ use glam::DVec3;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::bond::{Bond, BondState, BreakEvent, BreakMode};
+use super::bond::{sort_by_ids, Bond, BondState, BreakEvent, BreakMode};
 use super::contact::{linear_force, pair_geometry, series, LinearParams};
 use super::integrate::{
     body_force_stage, gather_motion_stage, gather_stage, motion_stage, GatherInputs, Motion,
@@ -27,6 +27,7 @@ use super::{
     bond::parallel_bond,
     contact::{t3, v3},
 };
+use crate::exact::ExactSum;
 
 /// Seconds spent in each stage of `step()`, accumulated since the last reset.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -234,6 +235,10 @@ impl Simulation {
 
     /// Stage 1: rebuild the Verlet list (keeping shear history) and the wall candidates.
     pub(crate) fn rebuild(&mut self, outputs: Outputs) {
+        let k = self.reorder_every as u64;
+        if k > 0 && self.scratch.nbr.rebuilds % k == k - 1 {
+            self.permute_spatially();
+        }
         let skin = self.params.skin;
         build_pairs(
             &self.particles,
@@ -322,6 +327,7 @@ impl Simulation {
 
     fn log_breaks(&mut self) {
         let parts = &self.particles;
+        let logged = self.breaks.len();
         for bd in self.bonds.iter_mut() {
             let mode = match bd.state {
                 BondState::BrokeTension => BreakMode::Tension,
@@ -340,6 +346,7 @@ impl Simulation {
             self.broken.count(mode);
             bd.state = BondState::Gone;
         }
+        sort_by_ids(&mut self.breaks[logged..]);
     }
 }
 
@@ -477,7 +484,9 @@ fn wall_stage(p: &Particles, walls: &mut [Wall], areas: &[f64]) {
         .par_iter_mut()
         .zip(areas.par_iter())
         .for_each(|(w, &area)| {
-            let (mut sum, mut ksum, mut nc) = (0.0, 0.0, 0u32);
+            // Exact sums: the servo reads them, and they must not depend on the order of
+            // the candidates (ball index order, docs/physics.md §1.6).
+            let (mut sum, mut ksum, mut nc) = (ExactSum::new(), ExactSum::new(), 0u32);
             let shape = w.shape;
             for (&i, f) in w.candidates.iter().zip(w.cand_force.iter_mut()) {
                 let i = i as usize;
@@ -485,13 +494,14 @@ fn wall_stage(p: &Particles, walls: &mut [Wall], areas: &[f64]) {
                 if gap < 0.0 {
                     let k = series(p.kn[i], w.kn);
                     *f = -k * gap;
-                    sum += *f;
-                    ksum += k;
+                    sum.add(*f);
+                    ksum.add(k);
                     nc += 1;
                 } else {
                     *f = 0.0;
                 }
             }
+            let (sum, ksum) = (sum.value(), ksum.value());
             w.normal_force = sum;
             w.contacts = nc;
             w.mean_stiffness = if nc > 0 { ksum / nc as f64 } else { 0.0 };

@@ -7,12 +7,27 @@ use super::geometry::{ball_volume, sphere_intersection_volume};
 use super::index::BallIndex;
 use super::tensor::{best_fit_velocity_gradient, outer, symmetric_part};
 
-/// Ball state as the DEM engine holds it, one entry per ball (same length for all three).
+/// Ball state as the DEM engine holds it, one entry per ball (same length for all four).
 #[derive(Clone, Copy, Debug)]
 pub struct ParticleView<'a> {
     pub pos: &'a [DVec3],
     pub vel: &'a [DVec3],
     pub radius: &'a [f64],
+    /// Stable ball ids: every sum over a sphere's balls runs in id order, so a measurement
+    /// does not depend on the balls' memory order (docs/physics.md §1.6).
+    pub id: &'a [u64],
+}
+
+impl<'a> ParticleView<'a> {
+    /// The view of the engine's balls.
+    pub fn of(p: &'a crate::dem::Particles) -> Self {
+        Self {
+            pos: &p.pos,
+            vel: &p.vel,
+            radius: &p.radius,
+            id: &p.id,
+        }
+    }
 }
 
 /// Contacts as the DEM engine reports them ([`crate::dem::Simulation::contact_samples`]):
@@ -122,8 +137,8 @@ pub struct SphereMeasurement {
     pub velocity_gradient: Option<DMat3>,
 }
 
-/// Per-ball contact lists (compressed rows), in ascending contact order, so every sum over a
-/// ball's contacts has a fixed order.
+/// Per-ball contact lists (compressed rows), in the partners' id order, so every sum over a
+/// ball's contacts has a fixed order whatever the order of the balls and contacts.
 struct ContactTable {
     start: Vec<u32>,
     /// `(contact index << 1) | side`, side 0: the ball is `a`, 1: it is `b`.
@@ -133,7 +148,8 @@ struct ContactTable {
 }
 
 impl ContactTable {
-    fn build(n: usize, contacts: &[ContactSample], walls: &[WallContactSample]) -> Self {
+    fn build(ids: &[u64], contacts: &[ContactSample], walls: &[WallContactSample]) -> Self {
+        let n = ids.len();
         assert!(contacts.len() < (1 << 31), "too many contacts");
         let mut start = vec![0u32; n + 1];
         for c in contacts {
@@ -155,6 +171,13 @@ impl ContactTable {
                 entries[*f as usize] = ((k as u32) << 1) | side;
                 *f += 1;
             }
+        }
+        let partner = |e: u32| {
+            let c = &contacts[(e >> 1) as usize];
+            ids[if e & 1 == 0 { c.b } else { c.a } as usize]
+        };
+        for i in 0..n {
+            entries[start[i] as usize..start[i + 1] as usize].sort_unstable_by_key(|&e| partner(e));
         }
         let mut wall_start = vec![0u32; n + 1];
         for w in walls {
@@ -195,8 +218,8 @@ impl ContactTable {
 ///
 /// Every call rebuilds the ball index (an O(N) counting sort, cheap next to the queries)
 /// unless a prebuilt [`BallIndex`] is passed to a `*_with_index` method. Spheres are evaluated
-/// in parallel with rayon; each sphere sums over its balls in ascending index order and over a
-/// ball's contacts in ascending contact order, so results are bit-identical for any thread
+/// in parallel with rayon; each sphere sums over its balls in ascending id order and over a
+/// ball's contacts in its partners' id order, so results are bit-identical for any thread
 /// count.
 #[derive(Clone, Debug)]
 pub struct MeasureSet {
@@ -297,7 +320,7 @@ impl MeasureSet {
                     cand.clear();
                     inside.clear();
                     index.candidates(s.centre, s.radius, cand);
-                    cand.sort_unstable();
+                    cand.sort_unstable_by_key(|&i| view.id[i as usize]);
                     let r2 = s.radius * s.radius;
                     inside.extend(
                         cand.iter()
@@ -333,7 +356,7 @@ impl MeasureSet {
         index: &BallIndex,
     ) -> Vec<SphereMeasurement> {
         check_view(view, index);
-        let table = ContactTable::build(view.pos.len(), contacts, walls);
+        let table = ContactTable::build(view.id, contacts, walls);
         self.spheres
             .par_iter()
             .map_init(
@@ -364,7 +387,7 @@ impl MeasureSet {
         cut.clear();
         inside.clear();
         index.candidates(c, rm + index.r_max(), cand);
-        cand.sort_unstable();
+        cand.sort_unstable_by_key(|&i| view.id[i as usize]);
 
         // Porosity terms (docs/physics.md §5): every ball cut by the sphere, then lenses of contacts whose
         // point is inside. A contact is visited from its ball a only, so it counts once.
@@ -489,7 +512,9 @@ impl MeasureSet {
 
 fn check_view(view: &ParticleView, index: &BallIndex) {
     assert!(
-        view.pos.len() == view.vel.len() && view.pos.len() == view.radius.len(),
+        view.pos.len() == view.vel.len()
+            && view.pos.len() == view.radius.len()
+            && view.pos.len() == view.id.len(),
         "ParticleView slices differ in length"
     );
     assert_eq!(index.len(), view.pos.len(), "index built for other balls");

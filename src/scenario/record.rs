@@ -163,11 +163,7 @@ pub fn measure_rings(
         return None;
     }
     let p = &spec.sim.particles;
-    let view = ParticleView {
-        pos: &p.pos,
-        vel: &p.vel,
-        radius: &p.radius,
-    };
+    let view = ParticleView::of(p);
     let rings = layout.measure(
         &view,
         &spec.sim.contact_samples(),
@@ -299,10 +295,9 @@ pub fn breakout_metrics(
         .collect();
     let p = &spec.sim.particles;
     let balls: Vec<(DVec3, f64)> = p
-        .pos
-        .iter()
-        .copied()
-        .zip(p.radius.iter().copied())
+        .id_order()
+        .into_iter()
+        .map(|i| (p.pos[i], p.radius[i]))
         .collect();
     compute(&MetricsInput {
         hole: hole_frame(scn, spec.axis, spec.hole_radius.unwrap_or(0.0)),
@@ -329,34 +324,43 @@ pub fn push_breakout(
     ));
 }
 
-fn balls_frame(spec: &Specimen) -> BallsFrame {
+/// The balls in id order, and where each engine index lands in it: a frame does not
+/// depend on the balls' memory order.
+fn balls_frame(spec: &Specimen) -> (BallsFrame, Vec<u32>) {
     let p = &spec.sim.particles;
-    BallsFrame {
-        id: p.id.clone(),
-        pos: p.pos.clone(),
-        radius: p.radius.clone(),
-        vel: p.vel.clone(),
-        bond_count: spec.sim.bond_counts(),
-        produced: vec![false; p.len()],
+    let order = p.id_order();
+    let mut slot = vec![0u32; p.len()];
+    for (k, &i) in order.iter().enumerate() {
+        slot[i] = k as u32;
     }
+    let bonds = spec.sim.bond_counts();
+    let frame = BallsFrame {
+        id: order.iter().map(|&i| p.id[i]).collect(),
+        pos: order.iter().map(|&i| p.pos[i]).collect(),
+        radius: order.iter().map(|&i| p.radius[i]).collect(),
+        vel: order.iter().map(|&i| p.vel[i]).collect(),
+        bond_count: order.iter().map(|&i| bonds[i]).collect(),
+        produced: vec![false; p.len()],
+    };
+    (frame, slot)
 }
 
 /// Writes one VTK frame of the balls, bonds, breaks and flow grid.
 pub fn write_vtk(vtk: &mut VtkSeries, c: &Coupled, rec: &mut RunRecords) -> Result<(), RunError> {
     let f = rec.vtk_frames;
     let t = c.spec.sim.time();
-    let balls = balls_frame(&c.spec);
+    let (balls, slot) = balls_frame(&c.spec);
     vtk.write_balls(f, t, &balls)?;
-    let bonds = BondsFrame {
-        pairs: c
-            .spec
-            .sim
-            .bonds()
-            .iter()
-            .filter(|b| b.is_intact())
-            .map(|b| [b.a, b.b])
-            .collect(),
-    };
+    let mut pairs: Vec<[u32; 2]> = c
+        .spec
+        .sim
+        .bonds()
+        .iter()
+        .filter(|b| b.is_intact())
+        .map(|b| [slot[b.a as usize], slot[b.b as usize]])
+        .collect();
+    pairs.sort_unstable();
+    let bonds = BondsFrame { pairs };
     vtk.write_bonds(f, t, &balls, &bonds)?;
     let breaks: Vec<BreakPoint> = c.spec.sim.breaks.iter().map(BreakPoint::from).collect();
     vtk.write_breaks(f, t, &breaks)?;

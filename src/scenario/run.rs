@@ -52,6 +52,9 @@ pub(crate) fn io(path: &Path) -> impl Fn(std::io::Error) -> RunError + '_ {
     }
 }
 
+/// The default of [`RunOptions::reorder_every`] on the command line.
+pub const REORDER_EVERY: u32 = 0;
+
 /// How to run.
 #[derive(Clone, Debug, Default)]
 pub struct RunOptions {
@@ -74,6 +77,10 @@ pub struct RunOptions {
     /// `run` into a folder that holds an unfinished run without a checkpoint (one stopped
     /// during preparation): clear it and start afresh.
     pub force: bool,
+    /// In the flow stage, re-sort the balls in memory at every `reorder_every`-th
+    /// neighbour-list rebuild (0: never), for cache locality as balls move and leave.
+    /// Every output is the same for any value (docs/physics.md §1.6).
+    pub reorder_every: u32,
 }
 
 /// The driver's lines on the terminal: above the progress bar when there is one.
@@ -346,9 +353,14 @@ fn drive(
     }
 
     let c = match coupling {
-        Some(state) => Coupled::restore(spec, state)?,
+        Some(state) => {
+            let mut c = Coupled::restore(spec, state)?;
+            c.spec.sim.set_reorder_every(opts.reorder_every);
+            c
+        }
         None => {
             let mut c = Coupled::new(spec, scn.coupling(), scn.schedule())?;
+            c.spec.sim.set_reorder_every(opts.reorder_every);
             c.run_dry(scn.loading.preflow_steps)?;
             c
         }

@@ -163,13 +163,13 @@ impl Specimen {
     /// hole). Overlaps are not subtracted, as in PFC 4's specimen porosity; at the seating
     /// stress they are negligible.
     pub fn porosity(&self) -> f64 {
-        let solid: f64 = self
-            .sim
-            .particles
-            .radius
-            .iter()
-            .map(|r| 4.0 / 3.0 * std::f64::consts::PI * r * r * r)
-            .sum();
+        let solid = crate::exact::exact_sum(
+            self.sim
+                .particles
+                .radius
+                .iter()
+                .map(|r| 4.0 / 3.0 * std::f64::consts::PI * r * r * r),
+        );
         let hole = self
             .hole_radius
             .map_or(0.0, |r| std::f64::consts::PI * r * r * self.shape.height());
@@ -244,11 +244,7 @@ impl Specimen {
         use crate::measure::{MeasureOptions, MeasureSet, ParticleView};
         let p = &self.sim.particles;
         let set = MeasureSet::new(spheres, MeasureOptions::default());
-        let view = ParticleView {
-            pos: &p.pos,
-            vel: &p.vel,
-            radius: &p.radius,
-        };
+        let view = ParticleView::of(p);
         set.evaluate(
             &view,
             &self.sim.contact_samples(),
