@@ -100,6 +100,12 @@ impl RunFolder {
             .collect())
     }
 
+    /// Every row of `breaks.csv` as written, removals and ball ids included (for readers
+    /// that want the table itself, such as the Python package).
+    pub fn break_rows(&self) -> Result<Vec<BreakRow>, RunError> {
+        Ok(read_csv(&self.dir.join("breaks.csv"))?)
+    }
+
     /// `breakout.csv`: the breakout metrics at every flow iteration; `None` if the folder
     /// has none (older folders).
     pub fn breakout(&self) -> Result<Option<Vec<BreakoutRow>>, RunError> {

@@ -1,0 +1,341 @@
+//! The Risnes and Kirsch solutions with the command line's inputs (MPa, mm, deg, cP,
+//! Darcy) and its `--json` record, key for key; the Python layer turns the profile lists
+//! into numpy arrays.
+
+use pyo3::prelude::*;
+use serde_json::json;
+
+use crate::errors::AnalyticalError as PyAnalyticalError;
+use sanding::analytical::{
+    AnalyticalError, Constraint, InputError, KirschInput, OuterStress, RisnesInput,
+};
+use sanding::units::{CENTIPOISE, CM3_PER_S, DARCY, MM, MPA};
+
+/// A number as messages print it: no float noise.
+fn num(x: f64) -> String {
+    if !x.is_finite() {
+        return format!("{x}");
+    }
+    let s = format!("{x:.9}");
+    let s = s.trim_end_matches('0').trim_end_matches('.');
+    if s == "-0" {
+        "0".into()
+    } else {
+        s.into()
+    }
+}
+
+/// An argument as the user gave it: keyword, unit, SI → user factor, value.
+struct Arg {
+    name: &'static str,
+    unit: &'static str,
+    per_si: f64,
+    typed: f64,
+}
+
+/// The library's input error phrased with the keyword arguments and their units.
+fn input_error(e: &InputError, arg: impl Fn(&str) -> Option<Arg>) -> PyErr {
+    let Some(a) = arg(e.field) else {
+        return PyAnalyticalError::new_err(e.to_string());
+    };
+    let unit = |v: f64, u: &str| {
+        if u.is_empty() {
+            num(v)
+        } else {
+            format!("{} {u}", num(v))
+        }
+    };
+    let got = unit(a.typed, a.unit);
+    let range = |lo: f64, hi: f64, l: char, r: char| {
+        let u = if a.unit.is_empty() {
+            String::new()
+        } else {
+            format!(" {}", a.unit)
+        };
+        format!("{l}{}, {}{r}{u}", num(lo * a.per_si), num(hi * a.per_si))
+    };
+    let other = |o: &str, rel: &str| match arg(o) {
+        Some(p) => format!(
+            "{} must be {rel} {} (got {} {got}, {} {})",
+            a.name,
+            p.name,
+            a.name,
+            p.name,
+            unit(p.typed, p.unit)
+        ),
+        None => format!("{} must be {rel} {o} (got {got})", a.name),
+    };
+    let msg = match &e.constraint {
+        Constraint::Positive => format!("{} must be positive (got {got})", a.name),
+        Constraint::NonNegative => format!("{} must be zero or positive (got {got})", a.name),
+        Constraint::Finite => format!("{} must be a finite number (got {got})", a.name),
+        Constraint::OpenInterval(lo, hi) => {
+            format!(
+                "{} must be in {} (got {got})",
+                a.name,
+                range(*lo, *hi, '(', ')')
+            )
+        }
+        Constraint::ClosedInterval(lo, hi) => {
+            format!(
+                "{} must be in {} (got {got})",
+                a.name,
+                range(*lo, *hi, '[', ']')
+            )
+        }
+        Constraint::GreaterThan { other: o, .. } => other(o, "greater than"),
+        Constraint::AtLeast(m) => format!("{} must be at least {} (got {got})", a.name, num(*m)),
+        Constraint::AtLeastField { other: o, .. } => other(o, "at least"),
+    };
+    PyAnalyticalError::new_err(msg)
+}
+
+fn bad(msg: String) -> PyErr {
+    PyAnalyticalError::new_err(msg)
+}
+
+fn to_json(v: &serde_json::Value) -> PyResult<String> {
+    serde_json::to_string(v).map_err(|e| bad(e.to_string()))
+}
+
+/// Risnes, Bratli & Horsrud (1982) as `sanding analytical risnes --json`: the record as
+/// JSON text.
+#[pyfunction]
+#[pyo3(signature = (sigma=60.0, outer_stress="effective", p0=0.0, pi=0.0, cohesion=4.3,
+    friction_angle=46.5, nu=0.2, beta=1.0, ri=8.0, ro=80.0, height=15.0, mu=1.0,
+    k_plastic=0.6, k_elastic=0.6, points=25))]
+#[allow(clippy::too_many_arguments)]
+fn risnes_json(
+    sigma: f64,
+    outer_stress: &str,
+    p0: f64,
+    pi: f64,
+    cohesion: f64,
+    friction_angle: f64,
+    nu: f64,
+    beta: f64,
+    ri: f64,
+    ro: f64,
+    height: f64,
+    mu: f64,
+    k_plastic: f64,
+    k_elastic: f64,
+    points: usize,
+) -> PyResult<String> {
+    if points < 2 {
+        return Err(bad(format!("points must be at least 2 (got {points})")));
+    }
+    let outer = match outer_stress {
+        "total" => OuterStress::Total,
+        "effective" => OuterStress::Effective,
+        other => {
+            return Err(bad(format!(
+                "outer_stress must be \"total\" or \"effective\" (got {other:?})"
+            )))
+        }
+    };
+    let input = RisnesInput {
+        sigma: sigma * MPA,
+        outer_stress: outer,
+        p0: p0 * MPA,
+        pi: pi * MPA,
+        cohesion: cohesion * MPA,
+        friction_angle: friction_angle.to_radians(),
+        nu,
+        beta,
+        ri: ri * MM,
+        ro: ro * MM,
+        height: height * MM,
+        mu: mu * CENTIPOISE,
+        k_plastic: k_plastic * DARCY,
+        k_elastic: k_elastic * DARCY,
+    };
+    let arg = |field: &str| {
+        let a = |name, unit, per_si, typed| {
+            Some(Arg {
+                name,
+                unit,
+                per_si,
+                typed,
+            })
+        };
+        match field {
+            "sigma" => a("sigma", "MPa", 1.0 / MPA, sigma),
+            "p0" => a("p0", "MPa", 1.0 / MPA, p0),
+            "pi" => a("pi", "MPa", 1.0 / MPA, pi),
+            "cohesion" => a("cohesion", "MPa", 1.0 / MPA, cohesion),
+            "friction_angle" => a("friction_angle", "deg", 1f64.to_degrees(), friction_angle),
+            "nu" => a("nu", "", 1.0, nu),
+            "beta" => a("beta", "", 1.0, beta),
+            "ri" => a("ri", "mm", 1.0 / MM, ri),
+            "ro" => a("ro", "mm", 1.0 / MM, ro),
+            "height" => a("height", "mm", 1.0 / MM, height),
+            "mu" => a("mu", "cP", 1.0 / CENTIPOISE, mu),
+            "k_plastic" => a("k_plastic", "D", 1.0 / DARCY, k_plastic),
+            "k_elastic" => a("k_elastic", "D", 1.0 / DARCY, k_elastic),
+            _ => None,
+        }
+    };
+    let sol = match input.solve() {
+        Ok(s) => s,
+        Err(AnalyticalError::Input(e)) => return Err(input_error(&e, arg)),
+        Err(e) => return Err(bad(e.to_string())),
+    };
+    let mc = input.strength();
+    let prof = sol.profile(points);
+    let mpa = |v: &[f64]| v.iter().map(|x| x / MPA).collect::<Vec<_>>();
+    let r_mm: Vec<f64> = prof.r.iter().map(|r| r / MM).collect();
+    to_json(&json!({
+        "solution": "risnes",
+        "q_cm3_s": sol.q / CM3_PER_S,
+        "rc_mm": sol.rc / MM,
+        "plastic_thickness_mm": sol.plastic_thickness() / MM,
+        "pc_mpa": sol.pc / MPA,
+        "sigma_rc_mpa": sol.sigma_rc / MPA,
+        "sigma_theta_rc_mpa": sol.sigma_theta(sol.rc) / MPA,
+        "sigma_r0_mpa": sol.sigma_r0 / MPA,
+        "b_mpa": sol.b / MPA,
+        "c0_mpa": mc.ucs() / MPA,
+        "n": mc.n(),
+        "failure_angle_deg": mc.failure_angle().to_degrees(),
+        "warnings": sol.warnings,
+        "inputs": {
+            "sigma_mpa": sigma, "outer_stress": outer_stress, "p0_mpa": p0,
+            "pi_mpa": pi, "cohesion_mpa": cohesion,
+            "friction_angle_deg": friction_angle, "nu": nu, "beta": beta,
+            "ri_mm": ri, "ro_mm": ro, "height_mm": height, "mu_cp": mu,
+            "k_plastic_d": k_plastic, "k_elastic_d": k_elastic,
+        },
+        "profile": {
+            "r_mm": r_mm,
+            "sigma_r_mpa": mpa(&prof.sigma_r),
+            "sigma_theta_mpa": mpa(&prof.sigma_theta),
+            "p_mpa": mpa(&prof.pressure),
+        },
+    }))
+}
+
+/// The Kirsch stresses and over-stress map as `sanding analytical kirsch --json`: the
+/// record as JSON text.
+#[pyfunction]
+#[pyo3(signature = (sigma_H=60.0, sigma_h=30.0, pw=0.0, ri=8.0, cohesion=4.3,
+    friction_angle=46.5, r_max=None, r_points=21, theta_step=15.0))]
+#[allow(non_snake_case, clippy::too_many_arguments)]
+fn kirsch_json(
+    sigma_H: f64,
+    sigma_h: f64,
+    pw: f64,
+    ri: f64,
+    cohesion: f64,
+    friction_angle: f64,
+    r_max: Option<f64>,
+    r_points: usize,
+    theta_step: f64,
+) -> PyResult<String> {
+    let input = KirschInput {
+        sigma_h_max: sigma_H * MPA,
+        sigma_h_min: sigma_h * MPA,
+        pw: pw * MPA,
+        a: ri * MM,
+        cohesion: cohesion * MPA,
+        friction_angle: friction_angle.to_radians(),
+    };
+    let arg = |field: &str| {
+        let a = |name, unit, per_si, typed| {
+            Some(Arg {
+                name,
+                unit,
+                per_si,
+                typed,
+            })
+        };
+        match field {
+            "sigma_h_max" => a("sigma_H", "MPa", 1.0 / MPA, sigma_H),
+            "sigma_h_min" => a("sigma_h", "MPa", 1.0 / MPA, sigma_h),
+            "pw" => a("pw", "MPa", 1.0 / MPA, pw),
+            "a" => a("ri", "mm", 1.0 / MM, ri),
+            "cohesion" => a("cohesion", "MPa", 1.0 / MPA, cohesion),
+            "friction_angle" => a("friction_angle", "deg", 1f64.to_degrees(), friction_angle),
+            _ => None,
+        }
+    };
+    input.validate().map_err(|e| input_error(&e, arg))?;
+    let r_max = r_max.unwrap_or(3.0 * ri);
+    if !(r_max.is_finite() && r_max > ri) {
+        return Err(bad(format!(
+            "r_max must be greater than ri (got r_max {} mm, ri {} mm)",
+            num(r_max),
+            num(ri)
+        )));
+    }
+    if r_points < 2 {
+        return Err(bad(format!("r_points must be at least 2 (got {r_points})")));
+    }
+    if !(theta_step > 0.0 && theta_step <= 360.0) {
+        return Err(bad(format!(
+            "theta_step must be in (0, 360] deg (got {} deg)",
+            num(theta_step)
+        )));
+    }
+    let mc = input.strength();
+    // The command line's sampling, so that the arrays match its JSON element for element.
+    let n_theta = (360.0 / theta_step - 1e-9).ceil() as usize;
+    let thetas: Vec<f64> = (0..n_theta).map(|i| i as f64 * theta_step).collect();
+    let radii: Vec<f64> = (0..r_points)
+        .map(|i| ri + (r_max - ri) * i as f64 / (r_points - 1) as f64)
+        .collect();
+    let depth_mm: Vec<f64> = thetas
+        .iter()
+        .map(|t| input.overstressed_depth(t.to_radians()) / MM)
+        .collect();
+    let (theta_max, depth_max) = input.max_overstressed_depth();
+    let n = radii.len() * thetas.len();
+    let (mut r_c, mut t_c, mut sr, mut st, mut tau, mut over) = (
+        Vec::with_capacity(n),
+        Vec::with_capacity(n),
+        Vec::with_capacity(n),
+        Vec::with_capacity(n),
+        Vec::with_capacity(n),
+        Vec::with_capacity(n),
+    );
+    for &t in &thetas {
+        for &r in &radii {
+            let (rs, ts) = (r * MM, t.to_radians());
+            let s = input.stress(rs, ts);
+            r_c.push(r);
+            t_c.push(t);
+            sr.push(s.sigma_r / MPA);
+            st.push(s.sigma_theta / MPA);
+            tau.push(s.tau_rtheta / MPA);
+            over.push(input.overstress(rs, ts));
+        }
+    }
+    to_json(&json!({
+        "solution": "kirsch",
+        "inputs": {
+            "sigma_H_mpa": sigma_H, "sigma_h_mpa": sigma_h,
+            "pw_mpa": pw, "ri_mm": ri, "cohesion_mpa": cohesion,
+            "friction_angle_deg": friction_angle,
+        },
+        "c0_mpa": mc.ucs() / MPA,
+        "n": mc.n(),
+        "max_overstress_depth_mm": depth_max / MM,
+        "max_overstress_depth_theta_deg": theta_max.to_degrees(),
+        "depth": { "theta_deg": thetas, "max_overstress_depth_mm": depth_mm },
+        "map": {
+            "r_mm": r_c,
+            "theta_deg": t_c,
+            "sigma_r_mpa": sr,
+            "sigma_theta_mpa": st,
+            "tau_rtheta_mpa": tau,
+            "overstress_mpa": over.iter().map(|o| o / MPA).collect::<Vec<f64>>(),
+            "failed": over.iter().map(|o| *o >= 0.0).collect::<Vec<bool>>(),
+        },
+    }))
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(risnes_json, m)?)?;
+    m.add_function(wrap_pyfunction!(kirsch_json, m)?)?;
+    Ok(())
+}
