@@ -28,6 +28,8 @@ from ._sanding import (
     Scenario,
     ScenarioError,
     Section,
+    Simulation,
+    EngineError,
     presets,
 )
 from . import analytical, lab
@@ -36,12 +38,14 @@ __version__ = _sanding.__version__
 
 __all__ = [
     "AnalyticalError",
+    "EngineError",
     "LabError",
     "Run",
     "RunError",
     "Scenario",
     "ScenarioError",
     "Section",
+    "Simulation",
     "analytical",
     "lab",
     "open_run",

@@ -7,6 +7,7 @@ use pyo3::prelude::*;
 
 mod analytical;
 mod columns;
+mod engine;
 mod errors;
 mod lab;
 mod runs;
@@ -25,5 +26,6 @@ fn _sanding(m: &Bound<'_, PyModule>) -> PyResult<()> {
     runs::register(m)?;
     analytical::register(m)?;
     lab::register(m)?;
+    engine::register(m)?;
     Ok(())
 }
