@@ -26,10 +26,11 @@ fn files(dir: &Path, exts: &[&str], out: &mut Vec<PathBuf>) {
     }
 }
 
-/// The project's own text: sources, tests, presets, the README and the docs.
+/// The project's own text: sources, tests, presets, the README, the docs, the Python
+/// package and the examples.
 fn texts() -> Vec<(PathBuf, String)> {
     let mut ps = vec![root().join("README.md")];
-    for d in ["src", "tests", "docs"] {
+    for d in ["src", "tests", "docs", "python", "examples"] {
         files(&root().join(d), &["rs", "md", "toml", "py"], &mut ps);
     }
     ps.into_iter()

@@ -13,7 +13,7 @@ from typing import Any, Dict, Optional, Sequence, Tuple, Union
 
 from . import _sanding
 
-__all__ = ["ucs", "triaxial", "envelope"]
+__all__ = ["ucs", "triaxial", "envelope", "calibrate"]
 
 
 def _common(
@@ -89,6 +89,40 @@ def triaxial(confining: float, **options: Any) -> Dict[str, Any]:
 def envelope(confining: Sequence[float] = (0, 5, 10, 20), **options: Any) -> Dict[str, Any]:
     conf = [float(c) for c in confining]
     return json.loads(_sanding.envelope_json(_common(**options), conf))
+
+
+def calibrate(
+    *,
+    target_e_gpa: Optional[float] = None,
+    target_nu: Optional[float] = None,
+    target_ucs_mpa: Optional[float] = None,
+    target_c_mpa: Optional[float] = None,
+    target_phi_deg: Optional[float] = None,
+    table1: bool = False,
+    params: Sequence[str] = ("strengths", "tau", "ks"),
+    envelope_confining: Sequence[float] = (0, 5, 10),
+    max_evals: int = 16,
+    tolerance: float = 0.03,
+    **options: Any,
+) -> Dict[str, Any]:
+    """Searches the micro-properties named in ``params`` for the macro targets (E in GPa,
+    Poisson's ratio, UCS and cohesion in MPa, friction angle in degrees; ``table1`` takes
+    the paper's Table 1 for those not given): the record of ``sanding lab calibrate --json``.
+    Its ``material`` is the calibrated material; nothing is written. Other options as in
+    ``ucs``."""
+    cal = dict(
+        target_e_gpa=target_e_gpa,
+        target_nu=target_nu,
+        target_ucs_mpa=target_ucs_mpa,
+        target_c_mpa=target_c_mpa,
+        target_phi_deg=target_phi_deg,
+        table1=table1,
+        params=list(params),
+        envelope_confining=[float(c) for c in envelope_confining],
+        max_evals=max_evals,
+        tolerance=tolerance,
+    )
+    return json.loads(_sanding.calibrate_json(_common(**options), cal))
 
 
 ucs.__doc__ = "Unconfined compression test: the record of ``sanding lab ucs --json``.\n" + _OPTIONS

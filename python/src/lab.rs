@@ -7,7 +7,10 @@ use pyo3::prelude::*;
 
 use crate::errors::LabError;
 use crate::runs::pool;
-use sanding::lab::{compression_test, envelope, Material, SpecimenParams, TestParams};
+use sanding::lab::{
+    calibrate, compression_test, envelope, CalParam, CalibrateParams, Material, SpecimenParams,
+    Targets, TestParams,
+};
 
 /// The options of `sanding lab` common to every test, in its units.
 #[derive(Clone, Debug, FromPyObject)]
@@ -134,7 +137,73 @@ fn envelope_json(py: Python<'_>, common: Common, confining_mpa: Vec<f64>) -> PyR
     serde_json::to_string(&env).map_err(lab_err)
 }
 
+/// The calibration's own options, in `sanding lab calibrate`'s units.
+#[derive(Clone, Debug, FromPyObject)]
+#[pyo3(from_item_all)]
+pub struct Calibration {
+    target_e_gpa: Option<f64>,
+    target_nu: Option<f64>,
+    target_ucs_mpa: Option<f64>,
+    target_c_mpa: Option<f64>,
+    target_phi_deg: Option<f64>,
+    table1: bool,
+    params: Vec<String>,
+    envelope_confining: Vec<f64>,
+    max_evals: usize,
+    tolerance: f64,
+}
+
+/// Searches micro-properties for the targets, as `sanding lab calibrate --json` (which also
+/// writes the calibrated [material] file; here the record's `material` holds it).
+#[pyfunction]
+fn calibrate_json(py: Python<'_>, common: Common, cal: Calibration) -> PyResult<String> {
+    let base = common.params()?;
+    // Targets given override Table 1's when `table1` is set, as on the command line.
+    let t1 = if cal.table1 {
+        Targets::table1()
+    } else {
+        Targets {
+            youngs_modulus: None,
+            poisson_ratio: None,
+            ucs: None,
+            cohesion: None,
+            friction_angle_deg: None,
+            weights: [1.0; 5],
+        }
+    };
+    let or = |v: Option<f64>, unit: f64, d: Option<f64>| v.map(|x| x * unit).or(d);
+    let targets = Targets {
+        youngs_modulus: or(cal.target_e_gpa, 1e9, t1.youngs_modulus),
+        poisson_ratio: or(cal.target_nu, 1.0, t1.poisson_ratio),
+        ucs: or(cal.target_ucs_mpa, 1e6, t1.ucs),
+        cohesion: or(cal.target_c_mpa, 1e6, t1.cohesion),
+        friction_angle_deg: or(cal.target_phi_deg, 1.0, t1.friction_angle_deg),
+        weights: [1.0; 5],
+    };
+    let params = cal
+        .params
+        .iter()
+        .map(|s| {
+            CalParam::parse(s.trim()).ok_or_else(|| lab_err(format!("unknown params entry {s:?}")))
+        })
+        .collect::<PyResult<Vec<_>>>()?;
+    let cp = CalibrateParams {
+        base,
+        targets,
+        params,
+        confinements: cal.envelope_confining.iter().map(|v| v * 1e6).collect(),
+        max_evals: cal.max_evals,
+        tolerance: cal.tolerance,
+    };
+    let pool = pool(common.threads)?;
+    let out = py
+        .allow_threads(|| pool.install(|| calibrate(&cp)))
+        .map_err(lab_err)?;
+    serde_json::to_string(&out).map_err(lab_err)
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(calibrate_json, m)?)?;
     m.add_function(wrap_pyfunction!(compression_json, m)?)?;
     m.add_function(wrap_pyfunction!(envelope_json, m)?)?;
     Ok(())
