@@ -23,6 +23,7 @@ from typing import Any, Dict, List, Optional, Union
 from . import _sanding
 from ._sanding import (
     AnalyticalError,
+    Cancel,
     LabError,
     RunError,
     Scenario,
@@ -38,6 +39,7 @@ __version__ = _sanding.__version__
 
 __all__ = [
     "AnalyticalError",
+    "Cancel",
     "EngineError",
     "LabError",
     "Run",
@@ -172,6 +174,7 @@ def run(
     force: bool = False,
     specimen_cache: Optional[PathLike] = None,
     stop_after: Optional[int] = None,
+    cancel: Optional[Cancel] = None,
 ) -> Run:
     """Run a scenario as ``sanding run`` does and return its folder as a Run.
 
@@ -186,6 +189,11 @@ def run(
     KeyboardInterrupt; ``resume(out)`` continues it bit-identically. An interrupt during
     specimen preparation takes effect after the first flow iteration. A bad scenario raises
     ScenarioError before anything is written.
+
+    ``cancel`` (a ``sanding.Cancel``) lets another thread stop the run the same way; it
+    then raises RunError. ``force`` starts afresh in a folder whose run stopped before its
+    first checkpoint; ``specimen_cache`` is the command line's ``--specimen-cache``;
+    ``stop_after`` stops with a checkpoint after that many flow iterations.
     """
     scn = _scenario(scenario)
     scn.check()
@@ -193,7 +201,7 @@ def run(
         out = Path("runs") / scn["run.name"]
     spec_cache = None if specimen_cache is None else os.fspath(specimen_cache)
     path = _sanding.run(
-        scn, os.fspath(out), threads, progress, force, spec_cache, stop_after
+        scn, os.fspath(out), threads, progress, force, spec_cache, stop_after, cancel
     )
     return Run(path)
 
@@ -205,11 +213,12 @@ def resume(
     *,
     previous: bool = False,
     stop_after: Optional[int] = None,
+    cancel: Optional[Cancel] = None,
 ) -> Run:
     """Continue the run in ``path`` from its last checkpoint, as ``sanding resume`` does.
 
     ``previous=True`` continues from the checkpoint before the newest (when the newest is
-    damaged). Interrupts behave as in ``run``.
+    damaged). Interrupts and ``cancel`` behave as in ``run``.
     """
-    p = _sanding.resume(os.fspath(path), threads, progress, previous, stop_after)
+    p = _sanding.resume(os.fspath(path), threads, progress, previous, stop_after, cancel)
     return Run(p)

@@ -98,10 +98,46 @@ fn outcome(
     }
 }
 
+/// A stop token for runs: `request()` from any thread makes the runs given it checkpoint
+/// at the end of their current flow iteration and raise RunError ("interrupted ...").
+/// Each run without one gets a fresh token of its own.
+#[pyclass(module = "sanding", name = "Cancel", frozen)]
+#[derive(Clone, Default)]
+pub struct CancelToken {
+    inner: Cancel,
+}
+
+#[pymethods]
+impl CancelToken {
+    #[new]
+    fn new() -> Self {
+        Self::default()
+    }
+
+    /// Asks the runs holding this token to stop; returns whether this was the first request.
+    fn request(&self) -> bool {
+        self.inner.request()
+    }
+
+    /// Whether a stop was asked for.
+    fn is_requested(&self) -> bool {
+        self.inner.is_requested()
+    }
+
+    /// Clears the request, so that the token can serve a new run.
+    fn reset(&self) {
+        self.inner.reset()
+    }
+
+    fn __repr__(&self) -> String {
+        format!("<sanding.Cancel requested={}>", self.inner.is_requested())
+    }
+}
+
 /// Runs `scenario` into `out` as `sanding run` does; returns the folder. See the Python
 /// wrapper `sanding.run` for the arguments.
 #[pyfunction]
-#[pyo3(signature = (scenario, out, threads=None, progress=true, force=false, specimen_cache=None, stop_after=None))]
+#[pyo3(signature = (scenario, out, threads=None, progress=true, force=false, specimen_cache=None, stop_after=None, cancel=None))]
 #[allow(clippy::too_many_arguments)]
 fn run(
     py: Python<'_>,
@@ -112,6 +148,7 @@ fn run(
     force: bool,
     specimen_cache: Option<PathBuf>,
     stop_after: Option<u64>,
+    cancel: Option<&CancelToken>,
 ) -> PyResult<PathBuf> {
     let scn = scenario.inner.clone();
     // Refused before any file or thread, with the key named.
@@ -122,6 +159,7 @@ fn run(
         quiet: !progress,
         specimen_cache,
         force,
+        cancel: cancel.map(|c| c.inner.clone()).unwrap_or_default(),
         ..RunOptions::default()
     };
     let (result, raised) = with_signals(py, &opts.cancel, || {
@@ -132,7 +170,7 @@ fn run(
 
 /// Continues the run in `path` from its last checkpoint, as `sanding resume` does.
 #[pyfunction]
-#[pyo3(signature = (path, threads=None, progress=true, previous=false, stop_after=None))]
+#[pyo3(signature = (path, threads=None, progress=true, previous=false, stop_after=None, cancel=None))]
 fn resume(
     py: Python<'_>,
     path: PathBuf,
@@ -140,6 +178,7 @@ fn resume(
     progress: bool,
     previous: bool,
     stop_after: Option<u64>,
+    cancel: Option<&CancelToken>,
 ) -> PyResult<PathBuf> {
     let pool = pool(threads)?;
     let opts = RunOptions {
@@ -150,6 +189,7 @@ fn resume(
         } else {
             Which::Newest
         },
+        cancel: cancel.map(|c| c.inner.clone()).unwrap_or_default(),
         ..RunOptions::default()
     };
     let (result, raised) = with_signals(py, &opts.cancel, || {
@@ -221,6 +261,7 @@ impl Folder {
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Folder>()?;
+    m.add_class::<CancelToken>()?;
     m.add_function(wrap_pyfunction!(run, m)?)?;
     m.add_function(wrap_pyfunction!(resume, m)?)?;
     Ok(())

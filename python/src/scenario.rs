@@ -173,6 +173,21 @@ impl Scenario {
         Ok(table(&self.inner)?.keys().cloned().collect())
     }
 
+    /// `self[key]`, or `default` for a key the scenario does not have.
+    #[pyo3(name = "get", signature = (key, default=None))]
+    fn get_or(slf: &Bound<'_, Self>, key: &str, default: Option<PyObject>) -> PyResult<PyObject> {
+        match Self::__getitem__(slf, key) {
+            Err(e) if e.is_instance_of::<PyKeyError>(slf.py()) => {
+                Ok(default.unwrap_or(slf.py().None()))
+            }
+            other => other,
+        }
+    }
+
+    fn __len__(&self) -> PyResult<usize> {
+        Ok(table(&self.inner)?.len())
+    }
+
     /// The whole scenario as nested dicts and lists (a copy).
     fn to_dict(&self, py: Python<'_>) -> PyResult<PyObject> {
         values::to_py(py, &toml::Value::Table(table(&self.inner)?))

@@ -14,6 +14,8 @@ def test_preset_reads_by_section_and_key():
     assert "material" in s and "material.friction" in s and "material.nope" not in s
     assert set(s.keys()) >= {"run", "material", "specimen", "loading", "flow", "schedule", "output"}
     assert dict(s["flow"].items())["nr"] == 3
+    assert s.get("nosuch") is None and s["flow"].get("nosuch", 5) == 5
+    assert len(s) == len(s.keys()) and list(s) == s.keys()
 
 
 def test_setting_goes_to_the_scenario_and_to_toml_round_trips(tmp_path):
