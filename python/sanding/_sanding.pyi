@@ -1,6 +1,7 @@
 """Type stubs of the native module `sanding._sanding` (built from python/src)."""
 
 import os
+from pathlib import Path
 from typing import Any, Dict, Iterator, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
@@ -74,7 +75,7 @@ class Folder:
 
     def __init__(self, dir: _Path) -> None: ...
     @property
-    def path(self) -> str: ...
+    def path(self) -> Path: ...
     def finished(self) -> bool: ...
     def scenario(self) -> Scenario: ...
     def summary_json(self) -> str: ...
@@ -97,7 +98,7 @@ def run(
     specimen_cache: Optional[_Path] = None,
     stop_after: Optional[int] = None,
     cancel: Optional[Cancel] = None,
-) -> str: ...
+) -> Path: ...
 def resume(
     path: _Path,
     threads: Optional[int] = None,
@@ -105,7 +106,7 @@ def resume(
     previous: bool = False,
     stop_after: Optional[int] = None,
     cancel: Optional[Cancel] = None,
-) -> str: ...
+) -> Path: ...
 def risnes_json(
     sigma: float = ...,
     outer_stress: str = ...,
