@@ -152,6 +152,16 @@ class Run:
         return self.table("breakout")
 
     @property
+    def cases(self) -> List["Run"]:
+        """The runs of a sweep or a seed ensemble written into this folder (each
+        ``KEY=VALUE/`` or ``seed=K/`` sub-folder holding a run), sorted by path; empty for a
+        single run."""
+        found = sorted(p.parent for p in self.path.rglob("scenario.toml") if p.parent != self.path)
+        # A sweep of seed ensembles nests: keep the leaves, the folders that hold the tables.
+        leaves = [p for p in found if not any(q != p and p in q.parents for q in found)]
+        return [Run(p) for p in leaves]
+
+    @property
     def figures(self) -> List[Path]:
         """The figure files of the run (figures/*.png and *.svg), sorted."""
         d = self.path / "figures"
@@ -179,7 +189,8 @@ def run(
     """Run a scenario as ``sanding run`` does and return its folder as a Run.
 
     ``scenario`` is a Scenario, a preset name, TOML text or a TOML file. ``out`` defaults to
-    ``runs/NAME`` and must not hold a previous run. ``threads`` is the number of worker
+    ``runs/NAME`` and must not hold a previous run. A sweep or a seed ensemble
+    (``scn["run.seeds"] = [1, 2, 3]``) writes one sub-folder per case: see ``Run.cases``. ``threads`` is the number of worker
     threads of this run's own pool (default: all cores; results do not depend on it).
     ``progress=False`` silences the driver's progress lines (the specimen preparation
     follows the ``SANDING_QUIET`` environment variable, as the command line's does).

@@ -80,3 +80,17 @@ def test_two_runs_in_two_threads_are_independent(tiny, reference, tmp_path):
     # Results do not depend on the thread count, so both equal the two-thread CLI run.
     for o in outs:
         same_run(o, reference)
+
+
+def test_cases_of_an_ensemble_folder(reference, tmp_path):
+    import shutil
+
+    top = tmp_path / "ensemble"
+    top.mkdir()
+    (top / "scenario.toml").write_text((reference / "scenario.toml").read_text())
+    for k in (2, 1):
+        shutil.copytree(reference, top / f"seed={k}")
+    cases = sanding.open_run(top).cases
+    assert [c.path.name for c in cases] == ["seed=1", "seed=2"]
+    assert all(c.finished and len(c.series) > 0 for c in cases)
+    assert sanding.open_run(reference).cases == []
