@@ -7,87 +7,17 @@ use serde_json::json;
 
 use crate::errors::AnalyticalError as PyAnalyticalError;
 use sanding::analytical::{
-    AnalyticalError, Constraint, InputError, KirschInput, OuterStress, RisnesInput,
+    short_number as num, AnalyticalError, InputError, KirschInput, OuterStress, RisnesInput,
+    UserArg,
 };
 use sanding::units::{CENTIPOISE, CM3_PER_S, DARCY, MM, MPA};
 
-/// A number as messages print it: no float noise.
-fn num(x: f64) -> String {
-    if !x.is_finite() {
-        return format!("{x}");
-    }
-    let s = format!("{x:.9}");
-    let s = s.trim_end_matches('0').trim_end_matches('.');
-    if s == "-0" {
-        "0".into()
-    } else {
-        s.into()
-    }
-}
-
-/// An argument as the user gave it: keyword, unit, SI → user factor, value.
-struct Arg {
-    name: &'static str,
-    unit: &'static str,
-    per_si: f64,
-    typed: f64,
-}
+/// An input field as a keyword argument (for refusals in the user's units).
+type Arg = UserArg;
 
 /// The library's input error phrased with the keyword arguments and their units.
 fn input_error(e: &InputError, arg: impl Fn(&str) -> Option<Arg>) -> PyErr {
-    let Some(a) = arg(e.field) else {
-        return PyAnalyticalError::new_err(e.to_string());
-    };
-    let unit = |v: f64, u: &str| {
-        if u.is_empty() {
-            num(v)
-        } else {
-            format!("{} {u}", num(v))
-        }
-    };
-    let got = unit(a.typed, a.unit);
-    let range = |lo: f64, hi: f64, l: char, r: char| {
-        let u = if a.unit.is_empty() {
-            String::new()
-        } else {
-            format!(" {}", a.unit)
-        };
-        format!("{l}{}, {}{r}{u}", num(lo * a.per_si), num(hi * a.per_si))
-    };
-    let other = |o: &str, rel: &str| match arg(o) {
-        Some(p) => format!(
-            "{} must be {rel} {} (got {} {got}, {} {})",
-            a.name,
-            p.name,
-            a.name,
-            p.name,
-            unit(p.typed, p.unit)
-        ),
-        None => format!("{} must be {rel} {o} (got {got})", a.name),
-    };
-    let msg = match &e.constraint {
-        Constraint::Positive => format!("{} must be positive (got {got})", a.name),
-        Constraint::NonNegative => format!("{} must be zero or positive (got {got})", a.name),
-        Constraint::Finite => format!("{} must be a finite number (got {got})", a.name),
-        Constraint::OpenInterval(lo, hi) => {
-            format!(
-                "{} must be in {} (got {got})",
-                a.name,
-                range(*lo, *hi, '(', ')')
-            )
-        }
-        Constraint::ClosedInterval(lo, hi) => {
-            format!(
-                "{} must be in {} (got {got})",
-                a.name,
-                range(*lo, *hi, '[', ']')
-            )
-        }
-        Constraint::GreaterThan { other: o, .. } => other(o, "greater than"),
-        Constraint::AtLeast(m) => format!("{} must be at least {} (got {got})", a.name, num(*m)),
-        Constraint::AtLeastField { other: o, .. } => other(o, "at least"),
-    };
-    PyAnalyticalError::new_err(msg)
+    PyAnalyticalError::new_err(e.phrased(arg))
 }
 
 fn bad(msg: String) -> PyErr {

@@ -159,27 +159,14 @@ pub struct Calibration {
 fn calibrate_json(py: Python<'_>, common: Common, cal: Calibration) -> PyResult<String> {
     let base = common.params()?;
     // Targets given override Table 1's when `table1` is set, as on the command line.
-    let t1 = if cal.table1 {
-        Targets::table1()
-    } else {
-        Targets {
-            youngs_modulus: None,
-            poisson_ratio: None,
-            ucs: None,
-            cohesion: None,
-            friction_angle_deg: None,
-            weights: [1.0; 5],
-        }
-    };
-    let or = |v: Option<f64>, unit: f64, d: Option<f64>| v.map(|x| x * unit).or(d);
-    let targets = Targets {
-        youngs_modulus: or(cal.target_e_gpa, 1e9, t1.youngs_modulus),
-        poisson_ratio: or(cal.target_nu, 1.0, t1.poisson_ratio),
-        ucs: or(cal.target_ucs_mpa, 1e6, t1.ucs),
-        cohesion: or(cal.target_c_mpa, 1e6, t1.cohesion),
-        friction_angle_deg: or(cal.target_phi_deg, 1.0, t1.friction_angle_deg),
-        weights: [1.0; 5],
-    };
+    let targets = Targets::from_user_units(
+        cal.table1,
+        cal.target_e_gpa,
+        cal.target_nu,
+        cal.target_ucs_mpa,
+        cal.target_c_mpa,
+        cal.target_phi_deg,
+    );
     let params = cal
         .params
         .iter()

@@ -100,6 +100,94 @@ pub struct InputError {
     pub constraint: Constraint,
 }
 
+/// How an input field appears to the user (a command-line option or a keyword argument):
+/// name, unit, the factor from SI to that unit, and the value as typed.
+#[derive(Clone, Copy, Debug)]
+pub struct UserArg {
+    pub name: &'static str,
+    pub unit: &'static str,
+    pub per_si: f64,
+    pub typed: f64,
+}
+
+/// A number as messages print it: at most nine decimals, no float noise such as
+/// 1.0000000000000002.
+pub fn short_number(x: f64) -> String {
+    if !x.is_finite() {
+        return format!("{x}");
+    }
+    let s = format!("{x:.9}");
+    let s = s.trim_end_matches('0').trim_end_matches('.');
+    if s == "-0" {
+        "0".into()
+    } else {
+        s.into()
+    }
+}
+
+impl InputError {
+    /// The error in the user's terms: `arg` names each field as the user set it (`None`:
+    /// the field's own name and SI value, as [`fmt::Display`] gives them). The command line
+    /// and the Python bindings phrase their refusals with it.
+    pub fn phrased(&self, arg: impl Fn(&str) -> Option<UserArg>) -> String {
+        let num = short_number;
+        let Some(a) = arg(self.field) else {
+            return self.to_string();
+        };
+        let with_unit = |v: f64, unit: &str| {
+            if unit.is_empty() {
+                num(v)
+            } else {
+                format!("{} {unit}", num(v))
+            }
+        };
+        let got = with_unit(a.typed, a.unit);
+        let range = |lo: f64, hi: f64, l: char, r: char| {
+            let u = if a.unit.is_empty() {
+                String::new()
+            } else {
+                format!(" {}", a.unit)
+            };
+            format!("{l}{}, {}{r}{u}", num(lo * a.per_si), num(hi * a.per_si))
+        };
+        let relative = |other: &str, rel: &str| match arg(other) {
+            Some(p) => format!(
+                "{} must be {rel} {} (got {} {got}, {} {})",
+                a.name,
+                p.name,
+                a.name,
+                p.name,
+                with_unit(p.typed, p.unit)
+            ),
+            None => format!("{} must be {rel} {other} (got {got})", a.name),
+        };
+        match &self.constraint {
+            Constraint::Positive => format!("{} must be positive (got {got})", a.name),
+            Constraint::NonNegative => format!("{} must be zero or positive (got {got})", a.name),
+            Constraint::Finite => format!("{} must be a finite number (got {got})", a.name),
+            Constraint::OpenInterval(lo, hi) => {
+                format!(
+                    "{} must be in {} (got {got})",
+                    a.name,
+                    range(*lo, *hi, '(', ')')
+                )
+            }
+            Constraint::ClosedInterval(lo, hi) => {
+                format!(
+                    "{} must be in {} (got {got})",
+                    a.name,
+                    range(*lo, *hi, '[', ']')
+                )
+            }
+            Constraint::GreaterThan { other, .. } => relative(other, "greater than"),
+            Constraint::AtLeast(m) => {
+                format!("{} must be at least {} (got {got})", a.name, num(*m))
+            }
+            Constraint::AtLeastField { other, .. } => relative(other, "at least"),
+        }
+    }
+}
+
 impl fmt::Display for InputError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let (name, v) = (self.field, self.value);

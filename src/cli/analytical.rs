@@ -5,8 +5,8 @@
 use anyhow::{bail, Result};
 use clap::{Args, Subcommand, ValueEnum};
 use sanding::analytical::{
-    AnalyticalError, AnisotropicInput, AnisotropicSolution, Constraint, InputError, KirschInput,
-    OuterStress, PolarStress, RisnesInput,
+    short_number as num, AnalyticalError, AnisotropicInput, AnisotropicSolution, InputError,
+    KirschInput, OuterStress, PolarStress, RisnesInput, UserArg,
 };
 use sanding::units::{CENTIPOISE, CM3_PER_S, DARCY, MM, MPA};
 use serde_json::json;
@@ -233,89 +233,12 @@ pub fn run(args: AnalyticalArgs) -> Result<()> {
     }
 }
 
-/// Short decimal form for messages (no float noise such as 1.0000000000000002).
-fn num(x: f64) -> String {
-    if !x.is_finite() {
-        return format!("{x}");
-    }
-    let s = format!("{x:.9}");
-    let s = s.trim_end_matches('0').trim_end_matches('.');
-    if s == "-0" {
-        "0".into()
-    } else {
-        s.into()
-    }
-}
-
-/// How a library field appears on the command line: option, unit, SI → user factor,
-/// and the value the user typed.
-struct Opt {
-    name: &'static str,
-    unit: &'static str,
-    per_si: f64,
-    typed: f64,
-}
+/// An input field as an option on the command line (for refusals in the user's units).
+type Opt = UserArg;
 
 /// Rephrases a library [`InputError`] in terms of the options and their units.
 fn option_error(e: &InputError, opt: impl Fn(&str) -> Option<Opt>) -> anyhow::Error {
-    let Some(o) = opt(e.field) else {
-        return anyhow::anyhow!("{e}");
-    };
-    let with_unit = |v: f64, unit: &str| {
-        if unit.is_empty() {
-            num(v)
-        } else {
-            format!("{} {unit}", num(v))
-        }
-    };
-    let got = with_unit(o.typed, o.unit);
-    let range = |lo: f64, hi: f64, l: char, r: char| {
-        let u = if o.unit.is_empty() {
-            String::new()
-        } else {
-            format!(" {}", o.unit)
-        };
-        format!("{l}{}, {}{r}{u}", num(lo * o.per_si), num(hi * o.per_si))
-    };
-    let msg = match &e.constraint {
-        Constraint::Positive => format!("{} must be positive (got {got})", o.name),
-        Constraint::NonNegative => format!("{} must be zero or positive (got {got})", o.name),
-        Constraint::Finite => format!("{} must be a finite number (got {got})", o.name),
-        Constraint::OpenInterval(lo, hi) => format!(
-            "{} must be in {} (got {got})",
-            o.name,
-            range(*lo, *hi, '(', ')')
-        ),
-        Constraint::ClosedInterval(lo, hi) => format!(
-            "{} must be in {} (got {got})",
-            o.name,
-            range(*lo, *hi, '[', ']')
-        ),
-        Constraint::GreaterThan { other, .. } => match opt(other) {
-            Some(p) => format!(
-                "{} must be greater than {} (got {} {got}, {} {})",
-                o.name,
-                p.name,
-                o.name,
-                p.name,
-                with_unit(p.typed, p.unit)
-            ),
-            None => format!("{} must be greater than {other} (got {got})", o.name),
-        },
-        Constraint::AtLeast(m) => format!("{} must be at least {} (got {got})", o.name, num(*m)),
-        Constraint::AtLeastField { other, .. } => match opt(other) {
-            Some(p) => format!(
-                "{} must be at least {} (got {} {got}, {} {})",
-                o.name,
-                p.name,
-                o.name,
-                p.name,
-                with_unit(p.typed, p.unit)
-            ),
-            None => format!("{} must be at least {other} (got {got})", o.name),
-        },
-    };
-    anyhow::anyhow!(msg)
+    anyhow::anyhow!(e.phrased(opt))
 }
 
 impl RisnesArgs {

@@ -331,27 +331,14 @@ pub fn run(args: LabArgs) -> anyhow::Result<()> {
         }
         LabCommand::Calibrate(a) => {
             let base = a.common.params()?;
-            let t1 = if a.table1 {
-                Targets::table1()
-            } else {
-                Targets {
-                    youngs_modulus: None,
-                    poisson_ratio: None,
-                    ucs: None,
-                    cohesion: None,
-                    friction_angle_deg: None,
-                    weights: [1.0; 5],
-                }
-            };
-            let or = |v: Option<f64>, unit: f64, d: Option<f64>| v.map(|x| x * unit).or(d);
-            let targets = Targets {
-                youngs_modulus: or(a.target_e_gpa, 1e9, t1.youngs_modulus),
-                poisson_ratio: or(a.target_nu, 1.0, t1.poisson_ratio),
-                ucs: or(a.target_ucs_mpa, 1e6, t1.ucs),
-                cohesion: or(a.target_c_mpa, 1e6, t1.cohesion),
-                friction_angle_deg: or(a.target_phi_deg, 1.0, t1.friction_angle_deg),
-                weights: [1.0; 5],
-            };
+            let targets = Targets::from_user_units(
+                a.table1,
+                a.target_e_gpa,
+                a.target_nu,
+                a.target_ucs_mpa,
+                a.target_c_mpa,
+                a.target_phi_deg,
+            );
             let params = a
                 .params
                 .split(',')

@@ -130,6 +130,39 @@ impl Targets {
         }
     }
 
+    /// Targets in the units the user gives them (GPa, -, MPa, MPa, degrees): each given one
+    /// set, the others from Table 1 when `table1` is true, else not targets. Equal weights.
+    pub fn from_user_units(
+        table1: bool,
+        e_gpa: Option<f64>,
+        nu: Option<f64>,
+        ucs_mpa: Option<f64>,
+        c_mpa: Option<f64>,
+        phi_deg: Option<f64>,
+    ) -> Self {
+        let base = if table1 {
+            Self::table1()
+        } else {
+            Self {
+                youngs_modulus: None,
+                poisson_ratio: None,
+                ucs: None,
+                cohesion: None,
+                friction_angle_deg: None,
+                weights: [1.0; 5],
+            }
+        };
+        let or = |v: Option<f64>, unit: f64, d: Option<f64>| v.map(|x| x * unit).or(d);
+        Self {
+            youngs_modulus: or(e_gpa, 1e9, base.youngs_modulus),
+            poisson_ratio: or(nu, 1.0, base.poisson_ratio),
+            ucs: or(ucs_mpa, 1e6, base.ucs),
+            cohesion: or(c_mpa, 1e6, base.cohesion),
+            friction_angle_deg: or(phi_deg, 1.0, base.friction_angle_deg),
+            weights: [1.0; 5],
+        }
+    }
+
     fn list(&self) -> Vec<(usize, f64)> {
         [
             self.youngs_modulus,
