@@ -22,7 +22,7 @@ use crate::flow::{
 };
 use crate::measure::{
     sphere_radius_for_block, BlockPorosity, FlowDomain, MeasureOptions, MeasureSet, MeasureSphere,
-    ParticleView, SphereSizing,
+    CountAndStrainRate, ParticleView, SphereLists, SphereSizing,
 };
 use crate::specimen::{Lateral, Specimen};
 
@@ -212,6 +212,10 @@ pub struct Coupled {
     pub times: CouplingTimes,
     solver: DarcySolver,
     spheres: MeasureSet,
+    /// The spheres' candidate balls between strain samples, and the samples' buffer (a
+    /// cache: rebuilt on restore, results unchanged).
+    sphere_lists: SphereLists,
+    samples: Vec<CountAndStrainRate>,
 }
 
 /// Seconds spent in each stage of the coupling iterations (docs/physics.md §6.8), besides the DEM
@@ -345,6 +349,8 @@ impl Coupled {
             state,
             times: CouplingTimes::default(),
             solver,
+            sphere_lists: SphereLists::for_set(&spheres),
+            samples: Vec::new(),
             spheres,
         };
         c.apply_load_step();
@@ -375,6 +381,8 @@ impl Coupled {
             state,
             times: CouplingTimes::default(),
             solver,
+            sphere_lists: SphereLists::for_set(&spheres),
+            samples: Vec::new(),
             spheres,
         })
     }
@@ -453,15 +461,20 @@ impl Coupled {
     fn produce(&mut self) -> Result<(f64, u64), CouplingError> {
         let hole = self.grid.params().r_inner;
         let sim = &mut self.spec.sim;
+        let axis = self.spec.axis;
+        let rho = |x: glam::DVec3| (DVec2::new(x.x, x.y) - axis).length();
+        // No ball can be produced outside the hole radius: most checks end here, before
+        // the bonds are counted.
+        if !sim.particles.pos.iter().any(|&x| rho(x) < hole) {
+            return Ok((0.0, 0));
+        }
         let bonded = sim.bond_counts();
         let p = &sim.particles;
-        let axis = self.spec.axis;
         let rule = self.state.params.production_rule;
         let mut remove = vec![false; p.len()];
         let mut any = false;
         for i in 0..p.len() {
-            let rho = (DVec2::new(p.pos[i].x, p.pos[i].y) - axis).length();
-            if rule.produced(rho, p.radius[i], hole, bonded[i] > 0) {
+            if rule.produced(rho(p.pos[i]), p.radius[i], hole, bonded[i] > 0) {
                 remove[i] = true;
                 any = true;
             }
@@ -579,8 +592,13 @@ impl Coupled {
             self.spec.sim.step()?;
             lap(&mut self.times.dem);
             if k % prm.strain_interval == 0 {
-                let cs = self.spheres.count_and_strain_rate(&self.view());
-                for (b, c) in cs.iter().enumerate() {
+                let view = ParticleView::of(&self.spec.sim.particles);
+                self.spheres.count_and_strain_rate_listed(
+                    &view,
+                    &mut self.sphere_lists,
+                    &mut self.samples,
+                );
+                for (b, c) in self.samples.iter().enumerate() {
                     if let Some(r) = c.volumetric_strain_rate() {
                         eps[b] += r * prm.strain_interval as f64 * dt;
                     }

@@ -13,6 +13,7 @@
 
 mod geometry;
 mod index;
+mod lists;
 pub mod rings;
 mod set;
 mod tensor;
@@ -21,6 +22,7 @@ pub use geometry::{
     ball_volume, sphere_intersection_volume, sphere_radius_for_block, BlockPorosity, SphereSizing,
 };
 pub use index::BallIndex;
+pub use lists::SphereLists;
 pub use rings::{Ring, RingLayout};
 pub use set::{
     ContactSample, CountAndStrainRate, FlowDomain, MeasureOptions, MeasureSet, MeasureSphere,

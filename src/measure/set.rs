@@ -520,7 +520,7 @@ fn check_view(view: &ParticleView, index: &BallIndex) {
     assert_eq!(index.len(), view.pos.len(), "index built for other balls");
 }
 
-fn fit(view: &ParticleView, inside: &[u32]) -> Option<DMat3> {
+pub(super) fn fit(view: &ParticleView, inside: &[u32]) -> Option<DMat3> {
     best_fit_velocity_gradient(inside.len(), |k| {
         let i = inside[k] as usize;
         (view.pos[i], view.vel[i])
