@@ -233,6 +233,14 @@ fn a_seed_ensemble_runs_each_seed_once_and_judges_on_all() {
         table.contains("| [sens-sphere-size](r.md#sens-sphere-size) |"),
         "{table}"
     );
+    // Compared with itself, no claim's verdicts differ between the sides.
+    let cmp = sanding::reproduce::compare::comparison_table(&out, &out, "r.md").unwrap();
+    assert!(
+        cmp.starts_with("**`table2` (2 seeds) against `table2` (2 seeds): "),
+        "{cmp}"
+    );
+    assert!(cmp.contains("the set-up explains 0,"), "{cmp}");
+    assert!(!cmp.contains("| the set-up |"), "{cmp}");
     // Finished seeds are not run again: the second call only re-writes the reports.
     let t = std::time::Instant::now();
     let before = std::fs::metadata(trees[0].1.join("sens-sphere-size").join("scenario.toml"))

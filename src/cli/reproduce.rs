@@ -14,7 +14,8 @@ use clap::Args;
 /// --seeds N or --seed-list make a seed ensemble: the whole reproduction once per seed,
 /// each into OUT/seed=K/ with its own report, and OUT/report.md judging each claim on all
 /// of them ("holds in k of N seeds"; the rule is stated in the report). With --report-only,
-/// the seed folders found under OUT are reported on.
+/// the seed folders found under OUT are reported on. --compare OTHER puts two
+/// reproductions (two rocks) side by side in OUT/comparison.md.
 #[derive(Debug, Args)]
 pub struct ReproduceArgs {
     /// Reduced versions (small specimens, few iterations).
@@ -59,9 +60,28 @@ pub struct ReproduceArgs {
     /// results do not depend on it.
     #[arg(long, value_name = "N", default_value_t = 1)]
     jobs: usize,
+    /// Runs nothing: writes OUT/comparison.md, each of the paper's claims judged on OUT's
+    /// reproduction and on OTHER's (two rocks, say), with what each claim's two verdicts
+    /// point to (the rock, the seed, or neither; the rule is stated in the file). With
+    /// --results-table, prints its table instead.
+    #[arg(long, value_name = "OTHER")]
+    compare: Option<PathBuf>,
 }
 
 pub fn run(a: ReproduceArgs) -> anyhow::Result<()> {
+    if let Some(other) = &a.compare {
+        use sanding::reproduce::compare;
+        if a.results_table {
+            let report = a.out.join("report.md");
+            print!(
+                "{}",
+                compare::comparison_table(&a.out, other, &report.to_string_lossy())?
+            );
+        } else {
+            println!("{}", compare::write_comparison(&a.out, other)?.display());
+        }
+        return Ok(());
+    }
     if a.results_table {
         let report = a.out.join("report.md");
         let report = report.to_string_lossy();

@@ -21,8 +21,8 @@ use crate::flow::{
     PermeabilityParams, PorosityRateSource, PressureField, SandingOnset, SeepageScale,
 };
 use crate::measure::{
-    sphere_radius_for_block, BlockPorosity, FlowDomain, MeasureOptions, MeasureSet, MeasureSphere,
-    CountAndStrainRate, ParticleView, SphereLists, SphereSizing,
+    sphere_radius_for_block, BlockPorosity, CountAndStrainRate, FlowDomain, MeasureOptions,
+    MeasureSet, MeasureSphere, ParticleView, SphereLists, SphereSizing,
 };
 use crate::specimen::{Lateral, Specimen};
 

@@ -90,7 +90,8 @@ impl SphereLists {
                 let reach2 = (s.radius + skin) * (s.radius + skin);
                 row.candidates
                     .retain(|&i| (view.pos[i as usize] - s.centre).length_squared() < reach2);
-                row.candidates.sort_unstable_by_key(|&i| view.id[i as usize]);
+                row.candidates
+                    .sort_unstable_by_key(|&i| view.id[i as usize]);
             });
         self.ids.clear();
         self.ids.extend_from_slice(view.id);

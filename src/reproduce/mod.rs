@@ -10,6 +10,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 pub mod agreement;
+pub mod compare;
 pub mod ensemble;
 
 use crate::analytical::{AnisotropicInput, KirschInput, OuterStress, RisnesInput};
@@ -1086,7 +1087,7 @@ pub fn report_text(out: &Path, quick_mode: bool) -> String {
     if let Some(m) = named {
         let _ = writeln!(
             r,
-            "**Material: `{m}`** (`sanding material show {m}`), in place of the presets' own              `[material]` tables.\n"
+            "**Material: `{m}`** (`sanding material show {m}`), in place of the presets' own `[material]` tables.\n"
         );
     }
     r.push_str(&agreement::section(out));
