@@ -238,3 +238,45 @@ fn readme_results_table_is_generated() {
         "regenerate it: sanding reproduce --results-table --out docs/reproduction"
     );
 }
+
+/// The calibrated Castlegate's figures where the README, its material file and docs/lab.md
+/// quote them are the record's (`docs/lab/castlegate/calibration.json`: the seed means of
+/// the kept material's evaluation), rounded as shown, against Table 1's c = 4.3 MPa and
+/// φ = 46.5°.
+#[test]
+fn castlegate_figures_quoted_are_the_records() {
+    let rec: sanding::lab::Calibration = serde_json::from_str(
+        &std::fs::read_to_string(root().join("docs/lab/castlegate/calibration.json")).unwrap(),
+    )
+    .unwrap();
+    let e = rec
+        .evaluations
+        .iter()
+        .find(|e| e.material == rec.material)
+        .expect("the kept material's evaluation");
+    let [e50, nu, ucs, c, phi] = e.measured;
+    let nus: Vec<f64> = e.unconfined_nu_per_seed.iter().flatten().copied().collect();
+    let nu0 = nus.iter().sum::<f64>() / nus.len() as f64;
+    let read = |p: &str| std::fs::read_to_string(root().join(p)).unwrap();
+    let readme = read("README.md").replace('\n', " ");
+    for want in [
+        format!("UCS {ucs:.1} MPa, ν {nu:.2};"),
+        format!(
+            "c and φ {:.0} % and {:.1}° off",
+            100.0 * (c / 4.3 - 1.0),
+            46.5 - phi
+        ),
+    ] {
+        assert!(readme.contains(&want), "README: no \"{want}\"");
+    }
+    let toml = read("src/scenario/materials/castlegate.toml").replace("\n# ", " ");
+    let want = format!(
+        "UCS {ucs:.1} MPa, ν {nu:.3} (unconfined {nu0:.2}), E50 {e50:.2} GPa, c {c:.2} MPa, φ {phi:.1}°"
+    );
+    assert!(toml.contains(&want), "castlegate.toml: no \"{want}\"");
+    let want = format!("| mean | {ucs:.2} | {e50:.2} | {nu:.3} | {nu0:.3} | {c:.2} | {phi:.1} |");
+    assert!(
+        read("docs/lab.md").contains(&want),
+        "docs/lab.md: no \"{want}\""
+    );
+}

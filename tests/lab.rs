@@ -386,6 +386,54 @@ fn calibration_averages_its_objective_over_the_seeds() {
     );
 }
 
+/// `nu_over_confinements`: the ν compared with the target is the mean of the envelope's
+/// tests' ν, each seed's unconfined ν is recorded beside it, and both equal what the same
+/// envelope run on its own gives.
+#[test]
+fn nu_over_confinements_compares_the_mean_of_the_envelope() {
+    quiet();
+    let base = TestParams {
+        strain_cap: 0.005,
+        ..small(bonded_all())
+    };
+    let confinements = vec![0.0, 2e6];
+    let cp = CalibrateParams {
+        base,
+        targets: Targets {
+            youngs_modulus: None,
+            poisson_ratio: Some(0.2),
+            ucs: None,
+            cohesion: None,
+            friction_angle_deg: None,
+            weights: [1.0; 5],
+            nu_over_confinements: true,
+        },
+        params: vec![CalParam::Strengths],
+        confinements: confinements.clone(),
+        max_evals: 1,
+        tolerance: 0.01,
+        seeds: vec![],
+    };
+    let cal = calibrate(&cp).unwrap();
+    let e = &cal.evaluations[0];
+    let env = envelope(&base, &confinements).unwrap();
+    assert_eq!(env.tests.len(), 2);
+    let mean = 0.5 * (env.tests[0].poisson_ratio + env.tests[1].poisson_ratio);
+    assert!(
+        (e.measured[1] - mean).abs() <= 1e-12 * mean.abs(),
+        "ν {} against the envelope's mean {mean}",
+        e.measured[1]
+    );
+    assert_ne!(
+        env.tests[0].poisson_ratio, env.tests[1].poisson_ratio,
+        "two confinements, two ν: the mean is not the unconfined value"
+    );
+    assert_eq!(
+        e.unconfined_nu_per_seed,
+        vec![Some(env.tests[0].poisson_ratio)]
+    );
+}
+
 /// The calibrated Castlegate (`materials/castlegate.toml`) against Table 2 as read, on the
 /// same small packing and seed: at least 3 times Table 2's UCS, with an unconfined ν below
 /// 0.5. At full size the two rocks differ by a factor of about 7 (docs/lab.md); on the

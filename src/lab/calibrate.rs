@@ -255,10 +255,10 @@ pub struct Evaluation {
     /// The same figures for each seed, in the order of [`CalibrateParams::seeds`].
     #[serde(default)]
     pub per_seed: Vec<[f64; 5]>,
-    /// Each seed's unconfined ν (NaN without an unconfined test), also when the target ν
-    /// is the mean over the confinements.
+    /// Each seed's unconfined ν (`None`, JSON null, without an unconfined test or where the
+    /// seed's tests failed), also when the target ν is the mean over the confinements.
     #[serde(default)]
-    pub unconfined_nu_per_seed: Vec<f64>,
+    pub unconfined_nu_per_seed: Vec<Option<f64>>,
     /// Whether every test of every seed stopped after its peak (70 % post-peak drop), not at
     /// the strain cap.
     #[serde(default)]
@@ -292,7 +292,7 @@ pub struct Calibration {
 struct SeedFigures {
     /// E (Pa), ν, UCS (Pa), c (Pa), φ (°), as the targets compare them.
     figures: [f64; 5],
-    unconfined_nu: f64,
+    unconfined_nu: Option<f64>,
     every_test_peaked: bool,
 }
 
@@ -322,14 +322,14 @@ impl Search<'_> {
             ..self.cp.base
         };
         let mut measured = [f64::NAN; 5];
-        let peaked = |t: &TestResult| t.stopped_by == "post-peak drop";
+        let peaked = |t: &TestResult| t.stopped_by == super::StopReason::PostPeakDrop;
         if self.cp.targets.needs_envelope() {
             let env = envelope_on(prep, &p, &self.cp.confinements)?;
             let unconfined_nu = env
                 .tests
                 .iter()
                 .find(|t| t.confining_mpa == 0.0)
-                .map_or(f64::NAN, |t| t.poisson_ratio);
+                .map(|t| t.poisson_ratio);
             let all_peaked = env.tests.iter().all(peaked);
             if let Some(u) = env.tests.iter().find(|t| t.confining_mpa == 0.0) {
                 measured[0] = u.youngs_modulus_gpa * 1e9;
@@ -370,7 +370,7 @@ impl Search<'_> {
             measured[2] = t.peak_stress_mpa * 1e6;
             Ok(SeedFigures {
                 figures: measured,
-                unconfined_nu: t.poisson_ratio,
+                unconfined_nu: Some(t.poisson_ratio),
                 every_test_peaked: peaked(&t),
             })
         }
@@ -388,9 +388,9 @@ impl Search<'_> {
             .iter()
             .map(|r| r.as_ref().map_or([f64::NAN; 5], |v| v.figures))
             .collect();
-        let unconfined_nu_per_seed: Vec<f64> = runs
+        let unconfined_nu_per_seed: Vec<Option<f64>> = runs
             .iter()
-            .map(|r| r.as_ref().map_or(f64::NAN, |v| v.unconfined_nu))
+            .map(|r| r.as_ref().ok().and_then(|v| v.unconfined_nu))
             .collect();
         let every_test_peaked = runs
             .iter()

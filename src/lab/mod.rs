@@ -79,6 +79,26 @@ const MPA: f64 = 1e6;
 const GPA: f64 = 1e9;
 
 /// Errors of the laboratory.
+/// What ended a test's axial loading (written as its label in the result's JSON).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum StopReason {
+    /// The deviator stress fell below `stop_fraction` of its peak: the test found its strength.
+    #[serde(rename = "post-peak drop")]
+    PostPeakDrop,
+    /// The axial strain reached the cap first: the peak may not have come.
+    #[serde(rename = "strain cap")]
+    StrainCap,
+}
+
+impl std::fmt::Display for StopReason {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::PostPeakDrop => "post-peak drop",
+            Self::StrainCap => "strain cap",
+        })
+    }
+}
+
 #[derive(Debug, thiserror::Error)]
 pub enum LabError {
     #[error(transparent)]
@@ -394,8 +414,8 @@ pub struct TestResult {
     pub unbalanced_ratio_mean: f64,
     #[serde(default)]
     pub unbalanced_ratio_max: f64,
-    /// `"post-peak drop"` or `"strain cap"`.
-    pub stopped_by: String,
+    /// What ended the axial loading.
+    pub stopped_by: StopReason,
     pub seed: u64,
     #[serde(skip)]
     pub curve: Vec<Sample>,
@@ -653,7 +673,7 @@ pub fn compression_test_on(prep: &Prepared, p: &TestParams) -> Result<TestResult
     let mut curve = vec![sample(&spec, &pos0, &core, h0, r0, confined, 0, 0.0, 0.0)];
     let (mut peak, mut peak_at) = (f64::NEG_INFINITY, 0usize);
     let mut steps = 0u64;
-    let stopped_by;
+    let stopped_by: StopReason;
     loop {
         let (mut fsum, mut ssum, mut ratio) = (0.0, 0.0, 0.0);
         for k in 0..per_sample {
@@ -691,11 +711,11 @@ pub fn compression_test_on(prep: &Prepared, p: &TestParams) -> Result<TestResult
             peak_at = curve.len() - 1;
         }
         if s.axial_strain >= p.strain_cap {
-            stopped_by = "strain cap";
+            stopped_by = StopReason::StrainCap;
             break;
         }
         if peak > 0.0 && d < p.stop_fraction * peak && curve.len() > peak_at + 2 {
-            stopped_by = "post-peak drop";
+            stopped_by = StopReason::PostPeakDrop;
             break;
         }
     }
@@ -731,7 +751,7 @@ pub fn compression_test_on(prep: &Prepared, p: &TestParams) -> Result<TestResult
         loading_steps: steps,
         unbalanced_ratio_mean: ratio_mean,
         unbalanced_ratio_max: ratio_max,
-        stopped_by: stopped_by.to_string(),
+        stopped_by,
         seed: sp.seed,
         curve,
     })

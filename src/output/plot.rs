@@ -282,13 +282,7 @@ impl Figure for SandFigure<'_> {
         for (n, (panel, data, ylabel, name, colour)) in panels.into_iter().enumerate() {
             let (lo, hi) = range(data.iter().map(|p| p.1).chain([0.0]));
             let y = pad((lo, hi), 0.05);
-            let mut chart = ChartBuilder::on(panel)
-                .margin(12)
-                .margin_right(30)
-                .x_label_area_size(50)
-                .y_label_area_size(90)
-                .build_cartesian_2d(t.0..t.1, y.0..y.1)
-                .map_err(err)?;
+            let mut chart = time_chart(panel, t, y)?;
             mesh(&mut chart, "time (s)", ylabel, RGBColor(235, 235, 235))?;
             let grey = RGBColor(120, 120, 120);
             for (i, (ts, step)) in self.load_steps.iter().enumerate() {
@@ -352,6 +346,21 @@ const LINE_COLOURS: [RGBColor; 10] = [
     RGBColor(23, 190, 207),
 ];
 
+/// The frame of the time-series figures: time `t` on x, `y` on y, room for the labels.
+fn time_chart<'a, DB: DrawingBackend + 'a>(
+    area: &'a DrawingArea<DB, Shift>,
+    t: (f64, f64),
+    y: (f64, f64),
+) -> Result<Chart<'a, DB>, String> {
+    ChartBuilder::on(area)
+        .margin(12)
+        .margin_right(30)
+        .x_label_area_size(50)
+        .y_label_area_size(90)
+        .build_cartesian_2d(t.0..t.1, y.0..y.1)
+        .map_err(err)
+}
+
 /// The axes of a cumulative-sand figure: flow time against produced mass, from the origin
 /// to the largest of `points` (flow time s, mass g).
 fn sand_axes<'a, 'p, DB: DrawingBackend + 'a, I: Iterator<Item = &'p (f64, f64)>>(
@@ -360,13 +369,7 @@ fn sand_axes<'a, 'p, DB: DrawingBackend + 'a, I: Iterator<Item = &'p (f64, f64)>
 ) -> Result<Chart<'a, DB>, String> {
     let t = range(points().map(|p| p.0).chain([0.0]));
     let y = pad(range(points().map(|p| p.1).chain([0.0])), 0.05);
-    let mut chart = ChartBuilder::on(area)
-        .margin(12)
-        .margin_right(30)
-        .x_label_area_size(50)
-        .y_label_area_size(90)
-        .build_cartesian_2d(t.0..t.1, y.0..y.1)
-        .map_err(err)?;
+    let mut chart = time_chart(area, t, y)?;
     mesh(
         &mut chart,
         "flow time (s)",
