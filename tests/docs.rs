@@ -208,22 +208,28 @@ fn relative_links_resolve() {
     assert!(broken.is_empty(), "broken links:\n{}", broken.join("\n"));
 }
 
+/// The README's text between `<!-- NAME:begin -->` and `<!-- NAME:end -->`.
+fn readme_block(name: &str) -> String {
+    let readme = std::fs::read_to_string(root().join("README.md")).unwrap();
+    let (begin, end) = (
+        format!("<!-- {name}:begin -->\n"),
+        format!("<!-- {name}:end -->"),
+    );
+    let a = readme
+        .find(&begin)
+        .unwrap_or_else(|| panic!("README has no {name}:begin marker"))
+        + begin.len();
+    let b = readme
+        .find(&end)
+        .unwrap_or_else(|| panic!("README has no {name}:end marker"));
+    readme[a..b].to_string()
+}
+
 /// The README's results table is what `sanding reproduce --results-table --out
 /// docs/reproduction` prints from the committed reproduction.
 #[test]
 fn readme_results_table_is_generated() {
-    let readme = std::fs::read_to_string(root().join("README.md")).unwrap();
-    let (begin, end) = (
-        "<!-- results-table:begin -->\n",
-        "<!-- results-table:end -->",
-    );
-    let a = readme
-        .find(begin)
-        .expect("README has no results-table:begin marker")
-        + begin.len();
-    let b = readme
-        .find(end)
-        .expect("README has no results-table:end marker");
+    let got = readme_block("results-table");
     let want = sanding::reproduce::agreement::results_table(
         &root().join("docs/reproduction"),
         "docs/reproduction/report.md",
@@ -233,9 +239,42 @@ fn readme_results_table_is_generated() {
         "the generator found no finished case"
     );
     assert_eq!(
-        &readme[a..b],
-        want,
+        got, want,
         "regenerate it: sanding reproduce --results-table --out docs/reproduction"
+    );
+}
+
+/// The README's two-rock table, and the committed comparison.md, are what
+/// `sanding reproduce --out docs/reproduction/quick-seeds --compare
+/// docs/reproduction/quick-seeds-castlegate` writes from the committed ensembles.
+#[test]
+fn readme_rocks_table_is_generated() {
+    let (a, b) = (
+        root().join("docs/reproduction/quick-seeds"),
+        root().join("docs/reproduction/quick-seeds-castlegate"),
+    );
+    let want = sanding::reproduce::compare::comparison_table(
+        &a,
+        &b,
+        "docs/reproduction/quick-seeds/report.md",
+    )
+    .unwrap();
+    assert!(
+        want.contains("`table2` (5 seeds) against `castlegate` (5 seeds)"),
+        "{want}"
+    );
+    assert_eq!(
+        readme_block("rocks-table"),
+        want,
+        "regenerate it: sanding reproduce --results-table --out docs/reproduction/quick-seeds \
+         --compare docs/reproduction/quick-seeds-castlegate"
+    );
+    let committed = std::fs::read_to_string(a.join("comparison.md")).unwrap();
+    let own = sanding::reproduce::compare::comparison_table(&a, &b, "report.md").unwrap();
+    assert!(
+        committed.ends_with(&own),
+        "regenerate docs/reproduction/quick-seeds/comparison.md: sanding reproduce --out \
+         docs/reproduction/quick-seeds --compare docs/reproduction/quick-seeds-castlegate"
     );
 }
 

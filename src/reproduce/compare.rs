@@ -91,7 +91,7 @@ impl Side {
 
 /// The material the cases of these trees ran with: the named one `--material` gave, or
 /// the presets' own (Table 2 as read).
-fn material_label(trees: &[(u64, PathBuf)]) -> String {
+pub(crate) fn material_label(trees: &[(u64, PathBuf)]) -> String {
     trees
         .iter()
         .find_map(|(_, d)| CASES.iter().find_map(|(name, _, _)| case_runs(d, name)))

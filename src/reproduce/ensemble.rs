@@ -350,6 +350,14 @@ pub fn report_text(out: &Path, quick_mode: bool) -> String {
             ""
         }
     );
+    let material = super::compare::material_label(&trees);
+    if material != "table2" {
+        let _ = writeln!(
+            r,
+            "**Material: `{material}`** (`sanding material show {material}`), in place of the \
+             presets' own `[material]` tables.\n"
+        );
+    }
     r.push_str(
         "## Agreement on the ensemble\n\nThe rule: a claim is judged on the seeds whose runs \
          could judge it (n). It **agrees** when it holds in at least two thirds of them \
