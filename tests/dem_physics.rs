@@ -502,3 +502,57 @@ fn bad_input_is_refused_naming_the_value() {
     let e = sim.set_timestep(1.0).unwrap_err().to_string();
     assert!(e.contains("critical"), "{e}");
 }
+
+/// A plane wall under 3,000 balls, each pressed into it by its own overlap δ_i and apart
+/// from the others: the wall's normal force is Σ k_i δ_i with k_i the series stiffness of
+/// the ball's 4 r_i E_c and the wall's, its contact count is 3,000, and both are the same
+/// bits on 1 and 2 threads (the wall's candidates are summed in tasks of 1,024, merged
+/// exactly).
+#[test]
+fn wall_force_is_the_sum_over_many_pressed_balls() {
+    let m = mat();
+    let k_wall = 3e6;
+    let n = 3000;
+    let build = || {
+        let mut sim = Simulation::new(undamped(), 1).unwrap();
+        let mut expected = 0.0;
+        for i in 0..n {
+            let r = 0.4e-3 + 0.3e-3 * ((i * 37) % 101) as f64 / 100.0;
+            let delta = 1e-7 * (1 + i % 7) as f64;
+            let (x, y) = ((i % 60) as f64 * 3e-3, (i / 60) as f64 * 3e-3);
+            sim.add_ball(DVec3::new(x, y, r - delta), r, &m).unwrap();
+            let kb = 4.0 * r * 7e9;
+            expected += kb * k_wall / (kb + k_wall) * delta;
+        }
+        let wall = Wall::new(
+            WallShape::Plane {
+                point: DVec3::ZERO,
+                normal: DVec3::Z,
+            },
+            k_wall,
+            WallArea::Fixed(1.0),
+        )
+        .unwrap();
+        sim.add_wall(wall);
+        sim.set_timestep(1e-9).unwrap();
+        (sim, expected)
+    };
+    let mut got = Vec::new();
+    for threads in [1, 2] {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        let (mut sim, expected) = build();
+        pool.install(|| sim.step().unwrap());
+        let w = &sim.walls()[0];
+        assert_eq!(w.contacts, n as u32);
+        assert!(
+            (w.normal_force / expected - 1.0).abs() < 1e-12,
+            "{} against Σ k δ = {expected}",
+            w.normal_force
+        );
+        got.push(w.normal_force.to_bits());
+    }
+    assert_eq!(got[0], got[1], "the same bits on 1 and 2 threads");
+}

@@ -480,27 +480,46 @@ pub(crate) fn bond_pair(p: &Particles, bd: &mut Bond, o: &mut PairOut, dt: f64) 
 
 /// Stage 4: ball–wall forces on each wall's candidates, and the wall's measured stress.
 fn wall_stage(p: &Particles, walls: &mut [Wall], areas: &[f64]) {
+    /// Candidates per task: a box's z walls hold most of them, so one task per wall would
+    /// leave a thread idle.
+    const CHUNK: usize = 1024;
     walls
         .par_iter_mut()
         .zip(areas.par_iter())
         .for_each(|(w, &area)| {
             // Exact sums: the servo reads them, and they must not depend on the order of
-            // the candidates (ball index order, docs/physics.md §1.6).
-            let (mut sum, mut ksum, mut nc) = (ExactSum::new(), ExactSum::new(), 0u32);
-            let shape = w.shape;
-            for (&i, f) in w.candidates.iter().zip(w.cand_force.iter_mut()) {
-                let i = i as usize;
-                let gap = shape.gap(p.pos[i], p.radius[i]).0;
-                if gap < 0.0 {
-                    let k = series(p.kn[i], w.kn);
-                    *f = -k * gap;
-                    sum.add(*f);
-                    ksum.add(k);
-                    nc += 1;
-                } else {
-                    *f = 0.0;
-                }
-            }
+            // the candidates (ball index order, docs/physics.md §1.6) nor on how they are
+            // split between tasks.
+            let (shape, wall_kn) = (w.shape, w.kn);
+            let (sum, ksum, nc) = w
+                .candidates
+                .par_chunks(CHUNK)
+                .zip(w.cand_force.par_chunks_mut(CHUNK))
+                .map(|(cands, forces)| {
+                    let (mut sum, mut ksum, mut nc) = (ExactSum::new(), ExactSum::new(), 0u32);
+                    for (&i, f) in cands.iter().zip(forces) {
+                        let i = i as usize;
+                        let gap = shape.gap(p.pos[i], p.radius[i]).0;
+                        if gap < 0.0 {
+                            let k = series(p.kn[i], wall_kn);
+                            *f = -k * gap;
+                            sum.add(*f);
+                            ksum.add(k);
+                            nc += 1;
+                        } else {
+                            *f = 0.0;
+                        }
+                    }
+                    (sum, ksum, nc)
+                })
+                .reduce(
+                    || (ExactSum::new(), ExactSum::new(), 0),
+                    |(mut s, mut k, n), (s2, k2, n2)| {
+                        s.merge(&s2);
+                        k.merge(&k2);
+                        (s, k, n + n2)
+                    },
+                );
             let (sum, ksum) = (sum.value(), ksum.value());
             w.normal_force = sum;
             w.contacts = nc;
