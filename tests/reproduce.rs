@@ -254,3 +254,33 @@ fn a_seed_ensemble_runs_each_seed_once_and_judges_on_all() {
     eprintln!("second call: {:.1} s", t.elapsed().as_secs_f64());
     let _ = std::fs::remove_dir_all(&out);
 }
+
+/// `reproduce --compare` refuses a folder without a finished case and options that would
+/// run something, with a non-zero exit and the reason, and writes nothing.
+#[test]
+fn compare_refuses_empty_folders_and_run_options() {
+    let empty = tmp("compare-empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    let run = |extra: &[&str]| {
+        let mut args = vec!["reproduce", "--out"];
+        args.push(empty.to_str().unwrap());
+        args.extend(["--compare", "docs/reproduction/quick-seeds"]);
+        args.extend(extra);
+        std::process::Command::new(env!("CARGO_BIN_EXE_sanding"))
+            .args(&args)
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .output()
+            .unwrap()
+    };
+    for (extra, reason) in [
+        (&[][..], "nothing to compare"),
+        (&["--seeds", "2"][..], "--compare runs nothing"),
+    ] {
+        let out = run(extra);
+        assert!(!out.status.success(), "{extra:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(reason), "{extra:?}: {err}");
+    }
+    assert!(!empty.join("comparison.md").exists());
+    let _ = std::fs::remove_dir_all(&empty);
+}

@@ -71,6 +71,17 @@ pub struct ReproduceArgs {
 pub fn run(a: ReproduceArgs) -> anyhow::Result<()> {
     if let Some(other) = &a.compare {
         use sanding::reproduce::compare;
+        let runs_something = a.quick
+            || a.case.is_some()
+            || a.fraction.is_some()
+            || a.stop_after.is_some()
+            || a.report_only
+            || a.material.is_some()
+            || a.seeds.get()?.is_some();
+        anyhow::ensure!(
+            !runs_something,
+            "--compare runs nothing: it takes --out, the other folder and --results-table only"
+        );
         if a.results_table {
             let report = a.out.join("report.md");
             print!(
