@@ -556,3 +556,59 @@ fn wall_force_is_the_sum_over_many_pressed_balls() {
     }
     assert_eq!(got[0], got[1], "the same bits on 1 and 2 threads");
 }
+
+/// The movement watch: after each step, the balls it flags are exactly those whose centre
+/// lies farther than their distance from their origin (computed here from the positions),
+/// on the fused and on the split motion pass; re-watching a ball clears it; deleting a ball
+/// disarms the watch.
+#[test]
+fn movement_watch_flags_exactly_the_balls_beyond_their_distance() {
+    let m = mat();
+    for split in [false, true] {
+        let mut sim = Simulation::new(undamped(), 1).unwrap();
+        let n = 2500;
+        for i in 0..n {
+            let (x, y) = ((i % 50) as f64 * 3e-3, (i / 50) as f64 * 3e-3);
+            sim.add_ball(DVec3::new(x, y, 0.0), 1e-3, &m).unwrap();
+            // Speeds from 0 to 2.5 m/s: over 40 steps of 0.5 µs, 0 to 50 µm.
+            sim.particles.vel_mut()[i] = DVec3::new(1e-3 * i as f64, 0.0, 0.0);
+        }
+        sim.split_stages = split;
+        sim.set_timestep(5e-7).unwrap();
+        let origin: Vec<DVec3> = sim.particles.pos().to_vec();
+        let limit: Vec<f64> = (0..n).map(|i| 1e-6 * (1 + i % 40) as f64).collect();
+        sim.watch_moves(origin.iter().copied(), limit.iter().copied());
+        let mut origin = origin;
+        let mut flagged = Vec::new();
+        let mut seen = 0;
+        for step in 0..40 {
+            sim.step().unwrap();
+            assert!(sim.watch_armed());
+            flagged.clear();
+            sim.moved_into(&mut flagged);
+            let want: Vec<u32> = (0..n)
+                .filter(|&i| {
+                    let d2 = (sim.particles.pos()[i] - origin[i]).length_squared();
+                    d2 > limit[i] * limit[i]
+                })
+                .map(|i| i as u32)
+                .collect();
+            assert_eq!(flagged, want, "step {step}, split {split}");
+            seen += want.len();
+            // Watch every other flagged ball again from where it is now.
+            for &i in flagged.iter().step_by(2) {
+                let x = sim.particles.pos()[i as usize];
+                sim.rewatch(i as usize, x);
+                origin[i as usize] = x;
+            }
+        }
+        assert!(seen > 1000, "the test flags balls: {seen}");
+        let mut remove = vec![false; n];
+        remove[7] = true;
+        sim.delete_balls(&remove).unwrap();
+        assert!(!sim.watch_armed(), "a deletion disarms the watch");
+        flagged.clear();
+        sim.moved_into(&mut flagged);
+        assert!(flagged.is_empty());
+    }
+}

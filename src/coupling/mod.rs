@@ -11,7 +11,7 @@ pub use production::{ProducedGrain, ProductionRule};
 
 use std::time::Instant;
 
-use glam::DVec2;
+use glam::{DVec2, DVec3};
 use serde::{Deserialize, Serialize};
 
 use crate::dem::DemError;
@@ -216,6 +216,10 @@ pub struct Coupled {
     /// cache: rebuilt on restore, results unchanged).
     sphere_lists: SphereLists,
     samples: Vec<CountAndStrainRate>,
+    /// The balls the DEM's movement watch flagged at the last step, and the distances it
+    /// watches (reused buffers).
+    seep_moved: Vec<u32>,
+    seep_limits: Vec<f64>,
 }
 
 /// Seconds spent in each stage of the coupling iterations (docs/physics.md §6.8), besides the DEM
@@ -351,6 +355,8 @@ impl Coupled {
             solver,
             sphere_lists: SphereLists::for_set(&spheres),
             samples: Vec::new(),
+            seep_moved: Vec::new(),
+            seep_limits: Vec::new(),
             spheres,
         };
         c.apply_load_step();
@@ -383,6 +389,8 @@ impl Coupled {
             solver,
             sphere_lists: SphereLists::for_set(&spheres),
             samples: Vec::new(),
+            seep_moved: Vec::new(),
+            seep_limits: Vec::new(),
             spheres,
         })
     }
@@ -462,7 +470,7 @@ impl Coupled {
         let hole = self.grid.params().r_inner;
         let sim = &mut self.spec.sim;
         let axis = self.spec.axis;
-        let rho = |x: glam::DVec3| (DVec2::new(x.x, x.y) - axis).length();
+        let rho = |x: DVec3| (DVec2::new(x.x, x.y) - axis).length();
         // No ball can be produced outside the hole radius: most checks end here, before
         // the bonds are counted.
         if !sim.particles.pos.iter().any(|&x| rho(x) < hole) {
@@ -762,6 +770,22 @@ impl Coupled {
         use rayon::prelude::*;
         let tol = self.state.params.seepage_tolerance;
         let scale = self.state.params.seepage_scale;
+        // Between full checks the motion pass flags the balls that moved too far (the DEM's
+        // movement watch, armed below with the same origins and distances): the same balls
+        // this check would find, without a pass over all of them.
+        if tol > 0.0 && !all && self.spec.sim.watch_armed() {
+            self.seep_moved.clear();
+            self.spec.sim.moved_into(&mut self.seep_moved);
+            for &i in &self.seep_moved {
+                let i = i as usize;
+                let p = &mut self.spec.sim.particles;
+                let (x, r) = (p.pos[i], p.radius[i]);
+                p.body_force[i] = crate::flow::seepage_force(&self.grid, &self.field, x, r, scale);
+                self.state.seep_ref[i] = x.to_array();
+                self.spec.sim.rewatch(i, x);
+            }
+            return Ok(());
+        }
         let p = &mut self.spec.sim.particles;
         if tol <= 0.0 {
             crate::flow::seepage_forces(
@@ -803,6 +827,13 @@ impl Coupled {
                     *x0 = x.to_array();
                 }
             });
+        self.seep_limits.clear();
+        let radii = &self.spec.sim.particles.radius;
+        self.seep_limits.extend(radii.iter().map(|&r| tol * r));
+        self.spec.sim.watch_moves(
+            self.state.seep_ref.iter().map(|&x| DVec3::from_array(x)),
+            self.seep_limits.iter().copied(),
+        );
         Ok(())
     }
 

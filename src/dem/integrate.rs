@@ -13,11 +13,14 @@ use rayon::prelude::*;
 use super::neighbours::{Incidence, PairOut};
 use super::particles::Particles;
 use super::wall::Wall;
+use super::watch::WatchView;
 
 /// What the motion stage found: the largest squared displacement since the last rebuild and
 /// the lowest index of an unstable ball.
 pub(crate) struct MotionReport {
     pub(crate) max_disp2: f64,
+    /// Balls the movement watch flagged ([`super::watch`]).
+    pub(crate) moved: u64,
     pub(crate) bad: Option<usize>,
 }
 
@@ -25,6 +28,7 @@ impl MotionReport {
     fn none() -> Self {
         MotionReport {
             max_disp2: 0.0,
+            moved: 0,
             bad: None,
         }
     }
@@ -32,6 +36,7 @@ impl MotionReport {
     fn merge(a: Self, b: Self) -> Self {
         MotionReport {
             max_disp2: a.max_disp2.max(b.max_disp2),
+            moved: a.moved + b.moved,
             bad: match (a.bad, b.bad) {
                 (Some(x), Some(y)) => Some(x.min(y)),
                 (x, y) => x.or(y),
@@ -77,17 +82,18 @@ fn sign(v: DVec3) -> DVec3 {
     DVec3::new(s(v.x), s(v.y), s(v.z))
 }
 
-/// The constants of stage 7.
+/// The constants of stage 7, and the movement watch it keeps.
 #[derive(Clone, Copy)]
-pub(crate) struct Motion {
+pub(crate) struct Motion<'a> {
     /// Local damping coefficient α (docs/physics.md §1.4).
     pub(crate) alpha: f64,
     pub(crate) dt: f64,
     /// Speed above which a ball counts as unstable (m/s).
     pub(crate) max_speed: f64,
+    pub(crate) watch: Option<WatchView<'a>>,
 }
 
-impl Motion {
+impl Motion<'_> {
     /// Stage 7 of ball `i`: local non-viscous damping of the force `f` and moment `m`
     /// (docs/physics.md §1.4), then the leap-frog update of velocity, spin and position
     /// (docs/physics.md §1.5). Records in `r` whether the ball went unstable and its
@@ -118,6 +124,9 @@ impl Motion {
             r.bad = Some(r.bad.map_or(i, |b| b.min(i)));
         }
         r.max_disp2 = r.max_disp2.max((*x - x0).length_squared());
+        if let Some(w) = &self.watch {
+            r.moved += w.test(i, *x) as u64;
+        }
     }
 }
 

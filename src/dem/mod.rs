@@ -40,6 +40,7 @@ mod state;
 mod step;
 mod timestep;
 pub mod wall;
+mod watch;
 
 pub use bond::{Bond, BondState, BreakEvent, BreakMode, BrokenCounts};
 pub use params::{BallMaterial, BondMaterial, DemParams, Stiffness};

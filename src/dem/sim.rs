@@ -13,6 +13,7 @@ use super::params::{positive, BallMaterial, DemParams};
 use super::particles::{Particles, PermuteBuffers};
 use super::step::{Outputs, StageTimes};
 use super::wall::Wall;
+use super::watch::MoveWatch;
 use super::DemError;
 
 /// Buffers rebuilt from the state; never saved.
@@ -80,6 +81,10 @@ pub struct Simulation {
     /// Not saved: a policy, not state.
     #[serde(skip)]
     pub(crate) reorder_every: u32,
+    /// The movement watch the motion pass keeps ([`Simulation::watch_moves`]). Not saved:
+    /// a cache its owner arms again.
+    #[serde(skip)]
+    pub(crate) watch: MoveWatch,
 }
 
 impl Simulation {
@@ -105,7 +110,40 @@ impl Simulation {
             times: StageTimes::default(),
             split_stages: false,
             reorder_every: 0,
+            watch: MoveWatch::default(),
         })
+    }
+
+    /// Watches every ball from `origin[i]`: from the next step on, each step flags the
+    /// balls whose centre lies farther than `limit[i]` from their origin (strictly, by
+    /// `(x − o)² > limit²`, and any ball whose distance is not a number), at no extra pass
+    /// over the balls (`src/dem/watch.rs`). Adding, deleting or re-sorting balls disarms
+    /// the watch ([`Simulation::watch_armed`]); so does loading a saved state.
+    pub fn watch_moves(
+        &mut self,
+        origin: impl Iterator<Item = DVec3>,
+        limit: impl Iterator<Item = f64>,
+    ) {
+        self.watch
+            .arm(self.particles.len(), origin, limit.map(|l| l * l));
+    }
+
+    /// Whether [`Simulation::watch_moves`]' watch still holds for the current balls.
+    pub fn watch_armed(&self) -> bool {
+        self.watch.armed
+    }
+
+    /// Appends to `out` the balls the last step flagged, in index order (none when the
+    /// watch is disarmed).
+    pub fn moved_into(&self, out: &mut Vec<u32>) {
+        if self.watch.armed {
+            self.watch.flagged_into(out);
+        }
+    }
+
+    /// Watches ball `i` again from `origin` (its flag cleared).
+    pub fn rewatch(&mut self, i: usize, origin: DVec3) {
+        self.watch.rewatch(i, origin);
     }
 
     /// The engine's parameters (damping, safety factor, skin, gravity, speed cap).
@@ -150,6 +188,7 @@ impl Simulation {
         self.particles
             .push(id, pos, radius, mat.density, kn, ks, mat.friction);
         self.pos_at_rebuild.push(pos);
+        self.watch.disarm();
         self.needs_rebuild = true;
         Ok(id)
     }
@@ -345,6 +384,7 @@ impl Simulation {
             r.new_index[o as usize] = k as u32;
         }
         self.particles.permute(&r.order, &mut r.permute);
+        self.watch.disarm();
         let new_index = &r.new_index;
         for q in &mut self.pairs {
             q.a = new_index[q.a as usize];

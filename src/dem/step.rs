@@ -140,10 +140,13 @@ impl Simulation {
         laps.lap(&mut self.times.walls);
 
         // 5. gather, 6. body forces, 7. damping + motion
+        // Out of `self` while the motion pass reads it (no allocation: the vectors move).
+        let watch = std::mem::take(&mut self.watch);
         let motion = Motion {
             alpha: self.params.local_damping,
             dt: self.dt,
             max_speed: self.params.max_speed,
+            watch: watch.view(),
         };
         let report = if self.split_stages {
             self.split_motion(motion, &mut laps)
@@ -162,6 +165,8 @@ impl Simulation {
                 motion,
             )
         };
+        self.watch = watch;
+        self.watch.count = report.moved;
         if let Some(i) = report.bad {
             return Err(DemError::Unstable {
                 step: self.step,

@@ -1,0 +1,105 @@
+//! A per-ball movement watch kept by the motion pass: each watched ball has an origin and a
+//! squared distance, and each step's motion flags the balls whose centre now lies farther
+//! than that from their origin. The flow coupling re-evaluates a ball's seepage force only
+//! once it has moved more than a fraction of its radius (docs/physics.md §6.5); the motion
+//! pass already holds every new position, so the test costs it a few loads, where a
+//! separate check would sweep every ball's arrays again at every step.
+//!
+//! Indices are memory slots: adding, deleting or re-sorting balls disarms the watch, and
+//! its owner arms it again.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use glam::DVec3;
+
+/// Origins, squared distances and the flags of the last step.
+#[derive(Debug, Default)]
+pub(crate) struct MoveWatch {
+    origin: Vec<DVec3>,
+    limit2: Vec<f64>,
+    /// Set by the motion pass, each ball by the one thread that moves it.
+    moved: Vec<AtomicBool>,
+    /// Balls flagged by the last step.
+    pub(crate) count: u64,
+    pub(crate) armed: bool,
+}
+
+impl Clone for MoveWatch {
+    /// A clone is disarmed: it is a cache, armed again by its owner.
+    fn clone(&self) -> Self {
+        Self::default()
+    }
+}
+
+/// What the motion pass reads and writes of an armed watch.
+#[derive(Clone, Copy)]
+pub(crate) struct WatchView<'a> {
+    origin: &'a [DVec3],
+    limit2: &'a [f64],
+    moved: &'a [AtomicBool],
+}
+
+impl WatchView<'_> {
+    /// Flags ball `i` at its new position `x`; true when it is beyond its distance (or its
+    /// origin is not a number), by the same test as `(x − o)² > limit²`.
+    #[inline(always)]
+    pub(crate) fn test(&self, i: usize, x: DVec3) -> bool {
+        let d2 = (x - self.origin[i]).length_squared();
+        let beyond = d2.is_nan() || d2 > self.limit2[i];
+        self.moved[i].store(beyond, Ordering::Relaxed);
+        beyond
+    }
+}
+
+impl MoveWatch {
+    /// Arms the watch over `n` balls with these origins and squared distances.
+    pub(crate) fn arm(
+        &mut self,
+        n: usize,
+        origin: impl Iterator<Item = DVec3>,
+        limit2: impl Iterator<Item = f64>,
+    ) {
+        self.origin.clear();
+        self.origin.extend(origin);
+        self.limit2.clear();
+        self.limit2.extend(limit2);
+        assert!(
+            self.origin.len() == n && self.limit2.len() == n,
+            "a watch needs one origin and one distance per ball"
+        );
+        self.moved.resize_with(n, AtomicBool::default);
+        for m in &self.moved {
+            m.store(false, Ordering::Relaxed);
+        }
+        self.count = 0;
+        self.armed = true;
+    }
+
+    pub(crate) fn disarm(&mut self) {
+        self.armed = false;
+    }
+
+    pub(crate) fn view(&self) -> Option<WatchView<'_>> {
+        self.armed.then_some(WatchView {
+            origin: &self.origin,
+            limit2: &self.limit2,
+            moved: &self.moved,
+        })
+    }
+
+    /// Appends to `out` the balls flagged by the last step, in index order.
+    pub(crate) fn flagged_into(&self, out: &mut Vec<u32>) {
+        if self.count > 0 {
+            out.extend(
+                (0..self.moved.len() as u32)
+                    .filter(|&i| self.moved[i as usize].load(Ordering::Relaxed)),
+            );
+        }
+    }
+
+    /// Ball `i` watched again from `origin`.
+    pub(crate) fn rewatch(&mut self, i: usize, origin: DVec3) {
+        self.origin[i] = origin;
+        *self.moved[i].get_mut() = false;
+    }
+}
