@@ -17,7 +17,7 @@ use std::path::{Path, PathBuf};
 
 use super::{
     fraction, mohr_coulomb_ucs, p0_masses, pooled_v_shape, risnes_thickness, spread, summary,
-    sweep_curves, table2_strength, table2_ucs, value_at, TABLE1_STRENGTH,
+    sweep_curves, table2_ucs, value_at, TABLE1_STRENGTH,
 };
 use crate::run_folder::{RunFolder, RunSummary};
 use crate::scenario::Scenario;
@@ -178,10 +178,11 @@ fn twc_dry(out: &Path) -> Check {
         return c;
     };
     let (t1, _) = risnes_thickness(&s, 0.0, TABLE1_STRENGTH);
-    let (t2, _) = risnes_thickness(&s, 0.0, table2_strength());
+    let (own, strength) = super::run_material_strength(&s);
+    let (t2, _) = risnes_thickness(&s, 0.0, strength);
     c.ours = format!(
         "DEM {dem:.2} mm; Risnes {t1:.2} mm with Table 1's strength (×{:.2}), {t2:.2} mm with \
-         the DEM material's (×{:.2})",
+         {own} (×{:.2})",
         dem / t1,
         dem / t2
     );

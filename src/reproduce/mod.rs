@@ -871,6 +871,17 @@ pub fn castlegate_strength() -> (f64, f64) {
     (m[3], m[4])
 }
 
+/// The strength `(c MPa, φ °)` of the material a case ran with, as its lab record gives it,
+/// and how the report names it: the calibrated Castlegate's for `--material castlegate`,
+/// else Table 2's (the presets' own material; a material given as a file has no record,
+/// and is compared with Table 2's, so named).
+pub fn run_material_strength(s: &Scenario) -> (&'static str, (f64, f64)) {
+    match s.material.preset.as_deref() {
+        Some("castlegate") => ("the calibrated Castlegate's", castlegate_strength()),
+        _ => ("Table 2's DEM material's", table2_strength()),
+    }
+}
+
 /// The strengths the report's analytical lines use, labelled: Table 1's, the envelope fit
 /// of the DEM material (Table 2 as read), and the calibrated Castlegate's.
 fn report_strengths() -> Vec<(&'static str, (f64, f64))> {
@@ -939,7 +950,7 @@ fn kirsch_line(s: &Scenario) -> String {
         (d * 1e3, theta.to_degrees())
     };
     let (d1, t1) = depth(TABLE1_STRENGTH);
-    let (c2, phi2) = table2_strength();
+    let (own, (c2, phi2)) = run_material_strength(s);
     let (d2, t2) = depth((c2, phi2));
     let note = if big > small {
         " The paper's \"7 mm analytical\" for 60/30 MPa cannot be obtained from the data it gives \
@@ -949,7 +960,7 @@ fn kirsch_line(s: &Scenario) -> String {
     };
     format!(
         "Kirsch over-stress depth (elastic, σ'H {big} / σ'h {small} MPa, dry; docs/physics.md §7.2–7.3): {d1:.2} mm at \
-         θ = {t1:.0}° from σ'H with Table 1's strength, {d2:.2} mm at θ = {t2:.0}° with the DEM material's \
+         θ = {t1:.0}° from σ'H with Table 1's strength, {d2:.2} mm at θ = {t2:.0}° with {own} \
          c = {c2:.2} MPa, φ = {phi2:.1}°.{note} {}",
         anisotropic_line(big, small, s.loading.hole_radius_mm, &report_strengths())
     )
@@ -1175,7 +1186,7 @@ pub fn report_text(out: &Path, quick_mode: bool) -> String {
             let p0 = s.schedule.first().map_or(0.0, |x| x.p0_mpa);
             let p0 = if s.flow.enabled { p0 } else { 0.0 };
             let (e, t) = risnes_thickness(&s, p0, TABLE1_STRENGTH);
-            let (c2, phi2) = table2_strength();
+            let (own, (c2, phi2)) = run_material_strength(&s);
             let (e2, t2) = risnes_thickness(&s, p0, (c2, phi2));
             let dem = summary(&dir).and_then(|v| v.metrics.plastic_width_mm);
             let ratio = |x: f64| dem.map_or("—".to_string(), |d| format!("{:.2}", d / x));
@@ -1183,9 +1194,9 @@ pub fn report_text(out: &Path, quick_mode: bool) -> String {
                 r,
                 "\nRisnes for this geometry, plastic thickness (outer stress effective / total reading): \
                  **{e:.2} / {t:.2} mm** with Table 1's c = 4.3 MPa, φ = 46.5° (the paper's comparison; \
-                 DEM/Risnes {}); **{e2:.2} / {t2:.2} mm** with the c = {c2:.2} MPa, φ = {phi2:.1}° that \
-                 Table 2's micro-properties give in the virtual triaxial tests (docs/lab/envelope.json; \
-                 the like-for-like check, DEM/Risnes {}). DEM plastic width = radius of peak σθ on the \
+                 DEM/Risnes {}); **{e2:.2} / {t2:.2} mm** with {own} c = {c2:.2} MPa, φ = {phi2:.1}° \
+                 from the virtual triaxial tests (docs/lab.md; the like-for-like check, DEM/Risnes {}). \
+                 DEM plastic width = radius of peak σθ on the \
                  rings − Ri (table above); the rings are measurement spheres of radius {} mm every {} mm \
                  of radius.{}",
                 ratio(e),
