@@ -14,7 +14,7 @@ use std::time::Instant;
 use glam::{DVec2, DVec3};
 use serde::{Deserialize, Serialize};
 
-use crate::dem::DemError;
+use crate::dem::{moved_beyond, DemError};
 use crate::exact::ExactSum;
 use crate::flow::{
     BlockFlowState, BlockLoss, BlockRates, DarcySolver, FlowError, FlowParams, Grid,
@@ -821,8 +821,8 @@ impl Coupled {
             .zip(self.state.seep_ref.par_iter_mut())
             .with_min_len(1024)
             .for_each(|(((x, &r), f), x0)| {
-                let moved = (*x - glam::DVec3::from_array(*x0)).length_squared();
-                if all || moved.is_nan() || moved > (tol * r) * (tol * r) {
+                // The watch's own test, so that full and watched checks agree.
+                if all || moved_beyond(*x, DVec3::from_array(*x0), (tol * r) * (tol * r)) {
                     *f = crate::flow::seepage_force(grid, field, *x, r, scale);
                     *x0 = x.to_array();
                 }

@@ -50,6 +50,7 @@ pub use sim::Simulation;
 pub use state::FORMAT_VERSION;
 pub use step::StageTimes;
 pub use wall::{box_walls, Servo, Wall, WallArea, WallShape};
+pub use watch::moved_beyond;
 
 /// Errors of the DEM engine. Each names the offending field or where the run failed.
 #[derive(Debug, thiserror::Error)]

@@ -39,13 +39,19 @@ pub(crate) struct WatchView<'a> {
     moved: &'a [AtomicBool],
 }
 
+/// The watch's test, for callers that check a ball themselves: whether `x` lies farther
+/// than `√limit2` from `origin`, or the distance is not a number (an unset origin).
+#[inline(always)]
+pub fn moved_beyond(x: DVec3, origin: DVec3, limit2: f64) -> bool {
+    let d2 = (x - origin).length_squared();
+    d2.is_nan() || d2 > limit2
+}
+
 impl WatchView<'_> {
-    /// Flags ball `i` at its new position `x`; true when it is beyond its distance (or its
-    /// origin is not a number), by the same test as `(x − o)² > limit²`.
+    /// Flags ball `i` at its new position `x` by [`moved_beyond`].
     #[inline(always)]
     pub(crate) fn test(&self, i: usize, x: DVec3) -> bool {
-        let d2 = (x - self.origin[i]).length_squared();
-        let beyond = d2.is_nan() || d2 > self.limit2[i];
+        let beyond = moved_beyond(x, self.origin[i], self.limit2[i]);
         self.moved[i].store(beyond, Ordering::Relaxed);
         beyond
     }

@@ -15,7 +15,6 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use super::ensemble::{seed_trees, tallies, turns_on_one_seed, ClaimTally, EnsembleVerdict};
-use super::{case_runs, CASES};
 use crate::scenario::run::RunError;
 
 /// What a claim's two verdicts point to, by the module's rule.
@@ -91,11 +90,10 @@ impl Side {
 
 /// The material the cases of these trees ran with: the named one `--material` gave, or
 /// the presets' own (Table 2 as read).
-pub(crate) fn material_label(trees: &[(u64, PathBuf)]) -> String {
+fn material_label(trees: &[(u64, PathBuf)]) -> String {
     trees
         .iter()
-        .find_map(|(_, d)| CASES.iter().find_map(|(name, _, _)| case_runs(d, name)))
-        .and_then(|(s, _)| s.material.preset)
+        .find_map(|(_, d)| super::named_material(d))
         .unwrap_or_else(|| "table2".into())
 }
 

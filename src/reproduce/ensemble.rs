@@ -350,13 +350,8 @@ pub fn report_text(out: &Path, quick_mode: bool) -> String {
             ""
         }
     );
-    let material = super::compare::material_label(&trees);
-    if material != "table2" {
-        let _ = writeln!(
-            r,
-            "**Material: `{material}`** (`sanding material show {material}`), in place of the \
-             presets' own `[material]` tables.\n"
-        );
+    if let Some(m) = trees.iter().find_map(|(_, d)| super::named_material(d)) {
+        r.push_str(&super::material_line(&m));
     }
     r.push_str(
         "## Agreement on the ensemble\n\nThe rule: a claim is judged on the seeds whose runs \

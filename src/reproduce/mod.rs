@@ -781,6 +781,22 @@ fn case_runs(out: &Path, name: &str) -> Option<(Scenario, Vec<(String, PathBuf)>
     Some((s, runs))
 }
 
+/// The named material (`--material NAME`) the cases under `out` ran with, if any.
+fn named_material(out: &Path) -> Option<String> {
+    CASES
+        .iter()
+        .find_map(|(name, _, _)| case_runs(out, name))
+        .and_then(|(s, _)| s.material.preset)
+}
+
+/// The reports' line naming the material that replaced the presets' own.
+fn material_line(m: &str) -> String {
+    format!(
+        "**Material: `{m}`** (`sanding material show {m}`), in place of the presets' own \
+         `[material]` tables.\n\n"
+    )
+}
+
 /// For a case run for a fraction of its physical time: the label and what the whole length
 /// would take at the flow phase's measured speed (steps per wall-clock second).
 fn fraction_line(dir: &Path, runs: &[(String, PathBuf)]) -> Option<String> {
@@ -1091,15 +1107,8 @@ pub fn report_text(out: &Path, quick_mode: bool) -> String {
              whole length's run time is given under it. Cases marked _Not run_ have not been run at this size yet.\n"
         );
     }
-    let named = CASES
-        .iter()
-        .find_map(|(name, _, _)| case_runs(out, name))
-        .and_then(|(s, _)| s.material.preset);
-    if let Some(m) = named {
-        let _ = writeln!(
-            r,
-            "**Material: `{m}`** (`sanding material show {m}`), in place of the presets' own `[material]` tables.\n"
-        );
+    if let Some(m) = named_material(out) {
+        r.push_str(&material_line(&m));
     }
     r.push_str(&agreement::section(out));
     for (name, fig, claim) in CASES {
