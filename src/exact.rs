@@ -168,6 +168,45 @@ impl ExactSum {
     }
 }
 
+/// Length of [`ExactSum::to_words`].
+pub const WORDS: usize = DIGITS + 3;
+
+impl ExactSum {
+    /// The accumulator as integers whose element-wise sum over several accumulators (as an
+    /// MPI sum does) is, through [`ExactSum::from_words`], the accumulator of all their terms.
+    /// The digits are carried first, so each is below 2^32 and a sum over up to 2^30
+    /// processes cannot overflow; the last three words count the +∞, −∞ and NaN sums.
+    pub fn to_words(&self) -> [i64; WORDS] {
+        let mut w = [0i64; WORDS];
+        let mut d = self.digits;
+        carry(&mut d);
+        w[..DIGITS].copy_from_slice(&d);
+        let s = self.special;
+        w[DIGITS] = (s == f64::INFINITY) as i64;
+        w[DIGITS + 1] = (s == f64::NEG_INFINITY) as i64;
+        w[DIGITS + 2] = s.is_nan() as i64;
+        w
+    }
+
+    /// The accumulator of [`ExactSum::to_words`]' words, or of their element-wise sum.
+    pub fn from_words(w: &[i64; WORDS]) -> Self {
+        let mut s = ExactSum::new();
+        s.digits.copy_from_slice(&w[..DIGITS]);
+        s.carry();
+        let (pos, neg, nan) = (w[DIGITS] > 0, w[DIGITS + 1] > 0, w[DIGITS + 2] > 0);
+        s.special = if nan || (pos && neg) {
+            f64::NAN
+        } else if pos {
+            f64::INFINITY
+        } else if neg {
+            f64::NEG_INFINITY
+        } else {
+            0.0
+        };
+        s
+    }
+}
+
 impl FromIterator<f64> for ExactSum {
     fn from_iter<I: IntoIterator<Item = f64>>(iter: I) -> Self {
         let mut s = ExactSum::new();
@@ -208,6 +247,43 @@ fn scale(mut x: f64, mut e: i32) -> f64 {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn words_summed_over_accumulators_give_the_sum_of_all_terms() {
+        let terms: Vec<f64> = (0..3000)
+            .map(|k| ((k * 7919 % 1000) as f64 - 500.0) * 10f64.powi(k % 40 - 20))
+            .collect();
+        let want = exact_sum(terms.iter().copied());
+        let mut words = [0i64; WORDS];
+        for part in terms.chunks(700) {
+            for (w, x) in words
+                .iter_mut()
+                .zip(part.iter().copied().collect::<ExactSum>().to_words())
+            {
+                *w += x;
+            }
+        }
+        assert_eq!(ExactSum::from_words(&words).value(), want);
+        assert_ne!(
+            want,
+            terms.iter().sum::<f64>(),
+            "the plain sum must differ for the test to bite"
+        );
+        // Non-finite terms follow IEEE addition.
+        let w = |x: f64| std::iter::once(x).collect::<ExactSum>().to_words();
+        let add = |a: [i64; WORDS], b: [i64; WORDS]| {
+            let mut c = a;
+            c.iter_mut().zip(b).for_each(|(x, y)| *x += y);
+            ExactSum::from_words(&c).value()
+        };
+        assert_eq!(add(w(f64::INFINITY), w(1.0)), f64::INFINITY);
+        assert_eq!(
+            add(w(f64::NEG_INFINITY), w(f64::NEG_INFINITY)),
+            f64::NEG_INFINITY
+        );
+        assert!(add(w(f64::INFINITY), w(f64::NEG_INFINITY)).is_nan());
+        assert!(add(w(f64::NAN), w(1.0)).is_nan());
+    }
+
     use super::*;
     use rand::{seq::SliceRandom, Rng, SeedableRng};
     use rand_pcg::Pcg64;

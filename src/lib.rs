@@ -13,6 +13,7 @@
 //! | module | holds |
 //! |---|---|
 //! | [`dem`] | the engine: balls, cell list, contacts, parallel bonds, walls and servo, damping, time step, the one `step()` |
+//! | [`domain`] | the engine split over ranks by space: regions, ghosts, migration, the `Comm` seam (one process, threads, MPI) |
 //! | [`specimen`] | synthetic rock: radius-expansion generation, compaction, bonding, drilling |
 //! | [`measure`] | measurement spheres: porosity, stress, strain rate, coordination |
 //! | [`flow`] | the cylindrical grid, the Darcy solve, shape functions, seepage force, permeability update |
@@ -39,6 +40,7 @@ pub mod bench;
 pub mod cancel;
 pub mod coupling;
 pub mod dem;
+pub mod domain;
 pub mod exact;
 pub mod flow;
 pub mod fsutil;

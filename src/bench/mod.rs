@@ -9,6 +9,7 @@ pub mod packing;
 pub mod workload;
 
 use std::path::PathBuf;
+use std::rc::Rc;
 use std::time::Instant;
 
 use glam::DVec3;
@@ -17,6 +18,8 @@ use serde::Serialize;
 use crate::dem::{
     box_walls, BallMaterial, BondMaterial, DemError, DemParams, Simulation, Stiffness,
 };
+use crate::domain::{comm::Comm, Domain};
+use crate::exact::ExactSum;
 use crate::specimen::packing::{grow_in_box, GrowParams};
 
 /// What went wrong in a benchmark, naming the file, line or run at fault.
@@ -115,6 +118,111 @@ pub struct BenchResult {
     /// unlike `seconds_per_step` it hardly changes when other jobs share the cores.
     pub cpu_seconds_per_step: Option<f64>,
     pub state_hash: String,
+    /// The figures of a run split over ranks (`mpirun`), absent otherwise.
+    #[serde(flatten, skip_serializing_if = "Option::is_none")]
+    pub domain: Option<DomainFigures>,
+}
+
+/// What a case run on a [`Domain`] adds to its figures (keys of `sanding bench --json`).
+#[derive(Clone, Debug, Serialize)]
+pub struct DomainFigures {
+    pub ranks: usize,
+    pub threads_per_rank: usize,
+    /// Ghost balls over all ranks at the end.
+    pub ghosts: usize,
+    /// Seconds in communication per rank, the mean over ranks, over the timed steps.
+    pub comm_seconds: f64,
+    /// The largest rank's step time without communication over the mean of the ranks'.
+    pub imbalance: f64,
+}
+
+/// The exact sum over the ranks of `x`.
+fn rank_sum(comm: &dyn Comm, x: f64) -> f64 {
+    let mut w = std::iter::once(x).collect::<ExactSum>().to_words();
+    comm.sum_i64(&mut w);
+    ExactSum::from_words(&w).value()
+}
+
+/// [`run_case`] on a [`Domain`] over the ranks of `comm`: every rank passes the same
+/// `base`; rank 0 gets the figures (the others `None`).
+pub fn run_case_domain(
+    base: &Simulation,
+    bonded: bool,
+    warmup: u64,
+    steps: u64,
+    comm: Rc<dyn Comm>,
+    save: Option<&std::path::Path>,
+) -> Result<Option<BenchResult>, BenchError> {
+    let mut sim = base.clone();
+    if bonded {
+        bond_for_bench(&mut sim)?;
+    }
+    let mut d = Domain::distribute(sim, comm.clone())?;
+    d.run(warmup)?;
+    let contacts_start = d.contact_count();
+    let bonds_start = d.intact_bond_count();
+    let rebuilds0 = d.rebuilds();
+    let (c0, s0) = (d.comm_seconds, d.step_seconds);
+    d.sum(0); // all ranks start the clock together
+    let (ran, wall, cpu) = timed(|| d.run(steps));
+    ran?;
+    let compute = (d.step_seconds - s0) - (d.comm_seconds - c0);
+    let ranks = comm.size();
+    let mean_compute = rank_sum(&*comm, compute) / ranks as f64;
+    let max_compute = d.max(compute);
+    let comm_seconds = rank_sum(&*comm, d.comm_seconds - c0) / ranks as f64;
+    let cpu = cpu.map(|c| rank_sum(&*comm, c));
+    let (contacts, bonds, pairs, ghosts) = (
+        d.contact_count(),
+        d.intact_bond_count(),
+        d.pair_count(),
+        d.ghost_count(),
+    );
+    let n = d.sum(d.owned() as u64) as usize;
+    if let Some(path) = save {
+        d.save(path)?;
+    }
+    let Some(hash) = d.state_hash() else {
+        return Ok(None);
+    };
+    let per_step = steps.max(1) as f64;
+    let mut stage_seconds: std::collections::BTreeMap<String, f64> = d
+        .local()
+        .times
+        .named()
+        .iter()
+        .map(|(k, v)| (k.to_string(), *v))
+        .collect();
+    stage_seconds.insert("communication".into(), d.comm_seconds - c0);
+    Ok(Some(BenchResult {
+        case: if bonded { "bonded" } else { "linear" }.into(),
+        threads: rayon::current_num_threads(),
+        particles: n,
+        contacts_start,
+        contacts,
+        pairs,
+        bonds_start,
+        bonds,
+        steps,
+        dt: d.dt(),
+        seconds_per_step: wall / per_step,
+        particle_steps_per_s: n as f64 * steps as f64 / wall,
+        stage_seconds,
+        rebuilds: d.rebuilds() - rebuilds0,
+        cpu_seconds_per_step: cpu.map(|c| c / per_step),
+        state_hash: format!("{hash:016x}"),
+        domain: Some(DomainFigures {
+            ranks,
+            threads_per_rank: rayon::current_num_threads(),
+            ghosts,
+            comm_seconds,
+            imbalance: if mean_compute > 0.0 {
+                max_compute / mean_compute
+            } else {
+                1.0
+            },
+        }),
+    }))
 }
 
 /// CPU time of this process so far (s); `None` off Linux. It reads `/proc/self/stat`
@@ -171,25 +279,37 @@ pub fn prepare(
 }
 
 /// Runs one case on a copy of `base`: `warmup` untimed steps, then `steps` timed ones, on
-/// the fused or (`split_stages`) the split path of stages 5–7.
+/// the fused or (`split_stages`) the split path of stages 5–7; then saves the state to
+/// `save`, if given.
 pub fn run_case(
     base: &Simulation,
     bonded: bool,
     warmup: u64,
     steps: u64,
     split_stages: bool,
+    save: Option<&std::path::Path>,
 ) -> Result<BenchResult, BenchError> {
     let mut sim = base.clone();
     sim.split_stages = split_stages;
     if bonded {
-        sim.bond_random_contacts(0.3, (1e-3, 1.0), 1e-9, &BondMaterial::default())?;
-        let crit = sim.critical_timestep() * sim.params.timestep_safety;
-        if crit < sim.dt() {
-            sim.set_timestep(crit)?;
-        }
+        bond_for_bench(&mut sim)?;
     }
     sim.run(warmup)?;
-    time_steps(&mut sim, steps, if bonded { "bonded" } else { "linear" })
+    let r = time_steps(&mut sim, steps, if bonded { "bonded" } else { "linear" })?;
+    if let Some(path) = save {
+        sim.save(path)?;
+    }
+    Ok(r)
+}
+
+/// Bonds 30 % of the contacts (Table 2's bonds) and lowers the time step if they need it.
+fn bond_for_bench(sim: &mut Simulation) -> Result<(), BenchError> {
+    sim.bond_random_contacts(0.3, (1e-3, 1.0), 1e-9, &BondMaterial::default())?;
+    let crit = sim.critical_timestep() * sim.params.timestep_safety;
+    if crit < sim.dt() {
+        sim.set_timestep(crit)?;
+    }
+    Ok(())
 }
 
 /// Wall-clock and CPU seconds (user + system, all threads; `None` off Linux) of `f`.
@@ -235,5 +355,6 @@ pub fn time_steps(sim: &mut Simulation, steps: u64, case: &str) -> Result<BenchR
         rebuilds: sim.rebuilds() - rebuilds0,
         cpu_seconds_per_step: cpu.map(|c| c / per_step),
         state_hash: format!("{:016x}", sim.state_hash()),
+        domain: None,
     })
 }

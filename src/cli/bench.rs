@@ -1,5 +1,6 @@
 //! `sanding bench`: time steady DEM stepping, or the coupled flow iterations of a scenario.
 use std::path::PathBuf;
+use std::rc::Rc;
 
 use anyhow::{bail, Context};
 use clap::{Args, ValueEnum};
@@ -7,7 +8,9 @@ use glam::DVec3;
 use sanding::bench::liggghts::{input_dir, run_liggghts, LIGGGHTS_HINT};
 use sanding::bench::packing::{load_packing, tile_packing, Packing};
 use sanding::bench::workload::{run_workload, WorkloadResult};
-use sanding::bench::{prepare, run_case, BenchModel};
+use sanding::bench::{prepare, run_case, run_case_domain, BenchModel};
+use sanding::dem::Servo;
+use sanding::domain::comm::Comm;
 
 #[derive(Debug, Clone, Copy, ValueEnum, PartialEq, Eq)]
 pub enum Case {
@@ -148,6 +151,19 @@ pub struct BenchArgs {
     /// stored there for the same seed, [material], [specimen] and [loading], or store it.
     #[arg(long, value_name = "DIR", requires = "workload")]
     specimen_cache: Option<PathBuf>,
+    /// Start from this saved state (`--state-out`, or a run's checkpointed DEM state)
+    /// instead of a packing: no preparation and no new bonds; the case is named "state".
+    /// Under mpirun every rank reads the file.
+    #[arg(long, value_name = "FILE", conflicts_with_all = ["packing", "box", "tile", "particles", "case", "model", "seed"])]
+    state_in: Option<PathBuf>,
+    /// Save the state after the timed steps to this file (atomically): one file, the same
+    /// for any number of MPI ranks, that --state-in reads on any number.
+    #[arg(long, value_name = "FILE")]
+    state_out: Option<PathBuf>,
+    /// Servo every wall of the packing to this normal stress (Pa) while stepping, so that
+    /// the walls move (PFC's servo, docs/physics.md §4.2); default: fixed walls.
+    #[arg(long, value_name = "PA")]
+    servo: Option<f64>,
     /// Re-sort the balls in memory at every N-th neighbour-list rebuild (0: never), in the
     /// coupled iterations and the flow-off stepping alike (with --preset or --scenario).
     #[arg(long, value_name = "N", default_value_t = sanding::scenario::run::REORDER_EVERY)]
@@ -155,7 +171,10 @@ pub struct BenchArgs {
 }
 
 /// The options of the packing benchmark, refused with --preset or --scenario.
-const PACKING_OPTIONS: [&str; 12] = [
+const PACKING_OPTIONS: [&str; 15] = [
+    "servo",
+    "state_in",
+    "state_out",
     "packing",
     "box",
     "tile",
@@ -196,8 +215,40 @@ fn parse_box(s: &str) -> anyhow::Result<(DVec3, DVec3)> {
 }
 
 pub fn run(a: BenchArgs) -> anyhow::Result<()> {
+    #[cfg(feature = "mpi")]
+    if sanding::domain::mpi::launched_by_mpirun() {
+        let comm = Rc::new(sanding::domain::mpi::MpiComm::init().map_err(anyhow::Error::msg)?);
+        let rank = comm.rank();
+        let result = packing_bench(a, Some(comm));
+        if rank != 0 {
+            // Rank 0 reports; the others only say whether they failed (MPI is finalised
+            // when the last reference to the communicator goes, before the exit).
+            std::process::exit(result.is_err() as i32);
+        }
+        return result;
+    }
+    packing_bench(a, None)
+}
+
+/// The packing benchmark, on one process or (`comm`) split over MPI ranks.
+fn packing_bench(a: BenchArgs, comm: Option<Rc<dyn Comm>>) -> anyhow::Result<()> {
+    let rank0 = comm.as_ref().is_none_or(|c| c.rank() == 0);
     if a.preset.is_some() || a.scenario.is_some() {
+        if comm.is_some() {
+            bail!("--preset and --scenario do not run under mpirun yet: run them without it");
+        }
         return workload(a);
+    }
+    if comm.is_some() && a.liggghts {
+        bail!("--liggghts does not run under mpirun: LIGGGHTS is started with its own ranks");
+    }
+    if a.state_out.is_some() && a.case == Case::Both && a.state_in.is_none() {
+        bail!("--state-out saves one case's state: give --case linear or --case bonded");
+    }
+    if let Some(p) = a.servo {
+        if !(p.is_finite() && p > 0.0) {
+            bail!("--servo must be a positive, finite stress in Pa, got {p}");
+        }
     }
     if a.steps == 0 {
         bail!("--steps must be at least 1");
@@ -205,10 +256,17 @@ pub fn run(a: BenchArgs) -> anyhow::Result<()> {
     if a.particles == 0 {
         bail!("--particles must be at least 1");
     }
-    let threads = a.threads.unwrap_or(0);
     if a.threads == Some(0) {
         bail!("--threads must be at least 1");
     }
+    let threads = a.threads.unwrap_or(match comm {
+        // The node's cores shared between the ranks started on it.
+        #[cfg(feature = "mpi")]
+        Some(_) => (std::thread::available_parallelism().map_or(1, |n| n.get())
+            / sanding::domain::mpi::local_ranks())
+        .max(1),
+        _ => 0,
+    });
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()?;
@@ -237,8 +295,9 @@ pub fn run(a: BenchArgs) -> anyhow::Result<()> {
         (Model::Table2, _) | (Model::Auto, false) => BenchModel::Table2,
         (Model::Liggghts, _) | (Model::Auto, true) => BenchModel::Liggghts,
     };
-    pool.install(|| -> anyhow::Result<()> {
-        if !a.json {
+    let body = |comm: Option<Rc<dyn Comm>>| -> anyhow::Result<()> {
+        let quiet = a.json || !rank0;
+        if !quiet {
             eprintln!(
                 "preparing the packing ({})...",
                 match &a.packing {
@@ -248,31 +307,64 @@ pub fn run(a: BenchArgs) -> anyhow::Result<()> {
             );
         }
         let t0 = std::time::Instant::now();
-        let base = prepare(
-            packing.as_ref().map(|p| p.balls.as_slice()),
-            packing.as_ref().map(|p| p.bounds),
-            a.particles,
-            model,
-            a.seed,
-        )?;
-        if !a.json {
+        let mut base = match &a.state_in {
+            Some(path) => sanding::dem::Simulation::load(path)
+                .with_context(|| format!("--state-in {}", path.display()))?,
+            None => prepare(
+                packing.as_ref().map(|p| p.balls.as_slice()),
+                packing.as_ref().map(|p| p.bounds),
+                a.particles,
+                model,
+                a.seed,
+            )?,
+        };
+        if let Some(p) = a.servo {
+            for w in base.walls_mut() {
+                w.servo = Some(Servo::new(p));
+            }
+        }
+        if !quiet {
             eprintln!("prepared in {:.1} s", t0.elapsed().as_secs_f64());
         }
         let cases: &[bool] = match a.case {
+            _ if a.state_in.is_some() => &[false],
             Case::Linear => &[false],
             Case::Bonded => &[true],
             Case::Both => &[false, true],
         };
         let mut linear_rate = None;
         for &bonded in cases {
-            let r = run_case(&base, bonded, a.warmup, a.steps, a.split_stages)?;
+            let save = a.state_out.as_deref();
+            let mut r = match &comm {
+                None => run_case(&base, bonded, a.warmup, a.steps, a.split_stages, save)?,
+                Some(c) => {
+                    match run_case_domain(&base, bonded, a.warmup, a.steps, c.clone(), save)? {
+                        Some(r) => r,
+                        None => continue, // not rank 0
+                    }
+                }
+            };
+            if a.state_in.is_some() {
+                r.case = "state".into();
+            }
             if !bonded {
                 linear_rate = Some(r.particle_steps_per_s);
             }
             if a.json {
                 println!("{}", serde_json::to_string(&r)?);
             } else {
-                println!("case {} ({} threads, model {model:?})", r.case, r.threads);
+                match &r.domain {
+                    None => println!("case {} ({} threads, model {model:?})", r.case, r.threads),
+                    Some(d) => {
+                        println!(
+                            "case {} ({} ranks x {} threads, model {model:?})",
+                            r.case, d.ranks, d.threads_per_rank
+                        );
+                        println!("  ghosts               {}", d.ghosts);
+                        println!("  comm seconds         {:.3} per rank", d.comm_seconds);
+                        println!("  imbalance            {:.3} (max / mean)", d.imbalance);
+                    }
+                }
                 println!("  particles            {}", r.particles);
                 println!(
                     "  contacts start/end   {} / {}",
@@ -348,7 +440,19 @@ pub fn run(a: BenchArgs) -> anyhow::Result<()> {
             }
         }
         Ok(())
-    })
+    };
+    match comm {
+        None => pool.install(|| body(None)),
+        // MPI is called from the main thread only (MPI_THREAD_FUNNELED), so the work runs
+        // here, with rayon's global pool of this rank's threads.
+        Some(c) => {
+            drop(pool);
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build_global()?;
+            body(Some(c))
+        }
+    }
 }
 
 /// `sanding bench --preset NAME | --scenario FILE`: the coupled flow iterations.

@@ -139,10 +139,11 @@ pub(crate) fn gather_stage(
     bond_inc: &Incidence,
     bond_out: &[PairOut],
     walls: &[Wall],
+    owned: usize,
 ) {
-    p.force
+    p.force[..owned]
         .par_iter_mut()
-        .zip(p.moment.par_iter_mut())
+        .zip(p.moment[..owned].par_iter_mut())
         .enumerate()
         .with_min_len(1024)
         .for_each(|(i, (f, m))| {
@@ -159,8 +160,8 @@ pub(crate) fn gather_stage(
 }
 
 /// Stage 6 (split): body forces and gravity.
-pub(crate) fn body_force_stage(p: &mut Particles, g: DVec3) {
-    p.force
+pub(crate) fn body_force_stage(p: &mut Particles, g: DVec3, owned: usize) {
+    p.force[..owned]
         .par_iter_mut()
         .zip(p.body_force.par_iter())
         .zip(p.true_mass.par_iter())
@@ -171,17 +172,23 @@ pub(crate) fn body_force_stage(p: &mut Particles, g: DVec3) {
 /// Stage 7 (split): damping and motion of every ball. Tracks the largest displacement since
 /// the last rebuild and the first unstable ball (by index, so the report does not depend on
 /// the thread count).
-pub(crate) fn motion_stage(p: &mut Particles, pos0: &[DVec3], motion: Motion) -> MotionReport {
+pub(crate) fn motion_stage(
+    p: &mut Particles,
+    pos0: &[DVec3],
+    motion: Motion,
+    owned: usize,
+) -> MotionReport {
     const CHUNK: usize = 4096;
-    p.pos
+    let o = owned;
+    p.pos[..o]
         .par_chunks_mut(CHUNK)
-        .zip(p.vel.par_chunks_mut(CHUNK))
-        .zip(p.omega.par_chunks_mut(CHUNK))
-        .zip(p.force.par_chunks(CHUNK))
-        .zip(p.moment.par_chunks(CHUNK))
-        .zip(p.mass.par_chunks(CHUNK))
-        .zip(p.inertia.par_chunks(CHUNK))
-        .zip(pos0.par_chunks(CHUNK))
+        .zip(p.vel[..o].par_chunks_mut(CHUNK))
+        .zip(p.omega[..o].par_chunks_mut(CHUNK))
+        .zip(p.force[..o].par_chunks(CHUNK))
+        .zip(p.moment[..o].par_chunks(CHUNK))
+        .zip(p.mass[..o].par_chunks(CHUNK))
+        .zip(p.inertia[..o].par_chunks(CHUNK))
+        .zip(pos0[..o].par_chunks(CHUNK))
         .enumerate()
         .map(
             |(c, (((((((xs, vs), ws), fs), ms), mass), inertia), x0s))| {
@@ -214,6 +221,9 @@ pub(crate) struct GatherInputs<'a> {
     pub(crate) bond_out: &'a [PairOut],
     pub(crate) walls: &'a [Wall],
     pub(crate) pos0: &'a [DVec3],
+    /// The balls this process moves, `0..owned`; the rest are ghosts, copies of balls
+    /// another process owns (`crate::domain`), moved by their owner.
+    pub(crate) owned: usize,
 }
 
 /// Stages 5–7 fused, in one parallel pass over blocks of balls: for each ball the same sums
@@ -239,20 +249,22 @@ pub(crate) fn gather_motion_stage(
         true_mass,
         ..
     } = p;
-    let n = pos.len();
+    let total = pos.len();
+    let n = inp.owned;
     let (body, mass, inertia, true_mass) = (&body[..], &mass[..], &inertia[..], &true_mass[..]);
     assert!(
-        vel.len() == n
-            && omega.len() == n
-            && force.len() == n
-            && moment.len() == n
-            && body.len() == n
-            && mass.len() == n
-            && inertia.len() == n
-            && true_mass.len() == n
-            && inp.pos0.len() == n
-            && inp.pair_inc.start.len() == n + 1
-            && inp.bond_inc.start.len() == n + 1
+        n <= total
+            && vel.len() == total
+            && omega.len() == total
+            && force.len() == total
+            && moment.len() == total
+            && body.len() == total
+            && mass.len() == total
+            && inertia.len() == total
+            && true_mass.len() == total
+            && inp.pos0.len() == total
+            && inp.pair_inc.start.len() == total + 1
+            && inp.bond_inc.start.len() == total + 1
     );
     let GatherInputs {
         pair_inc,
@@ -261,12 +273,14 @@ pub(crate) fn gather_motion_stage(
         bond_out,
         walls,
         pos0,
+        ..
     } = inp;
-    pos.par_chunks_mut(CHUNK)
-        .zip(vel.par_chunks_mut(CHUNK))
-        .zip(omega.par_chunks_mut(CHUNK))
-        .zip(force.par_chunks_mut(CHUNK))
-        .zip(moment.par_chunks_mut(CHUNK))
+    pos[..n]
+        .par_chunks_mut(CHUNK)
+        .zip(vel[..n].par_chunks_mut(CHUNK))
+        .zip(omega[..n].par_chunks_mut(CHUNK))
+        .zip(force[..n].par_chunks_mut(CHUNK))
+        .zip(moment[..n].par_chunks_mut(CHUNK))
         .enumerate()
         .map(|(c, ((((xs, vs), ws), fs), ms))| {
             let i0 = c * CHUNK;

@@ -48,7 +48,8 @@ pub use particles::Particles;
 pub use samples::{ContactSample, EquilibriumRatio, WallContactSample};
 pub use sim::Simulation;
 pub use state::FORMAT_VERSION;
-pub use step::StageTimes;
+pub(crate) use step::Outputs;
+pub use step::{StageTimes, StepReduce, WallSums};
 pub use wall::{box_walls, Servo, Wall, WallArea, WallShape};
 pub use watch::moved_beyond;
 
@@ -71,6 +72,9 @@ pub enum DemError {
     },
     #[error("time step {dt:.3e} s is above the critical time step {critical:.3e} s")]
     TimestepTooLarge { dt: f64, critical: f64 },
+    /// An error on another rank of a domain (`crate::domain`), with its message.
+    #[error("on another rank: {0}")]
+    Remote(String),
     #[error("state file: {0}")]
     Format(String),
     #[error("{0}")]

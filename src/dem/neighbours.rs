@@ -231,6 +231,8 @@ fn for_neighbours(
 }
 
 /// Rebuilds the pair list into `out`, carrying shear history from `old` (sorted by key).
+/// Only pairs with at least one of the first `owned` balls are listed: the rest are ghosts
+/// (`crate::domain`), whose pairs among themselves their owners compute.
 ///
 /// One pass over the cell list per block of balls, into reused per-block buffers (the
 /// old code counted and then filled, visiting every neighbourhood twice); the cells of a
@@ -243,6 +245,7 @@ pub fn build_pairs(
     old: &[Pair],
     s: &mut NeighbourScratch,
     out: &mut Vec<Pair>,
+    owned: usize,
 ) {
     let n = parts.len();
     out.clear();
@@ -330,6 +333,10 @@ pub fn build_pairs(
             for (d, c) in counts.iter_mut().enumerate() {
                 let i = k * BLOCK + d;
                 let from = buf.len();
+                if i >= owned {
+                    // Ghosts come after the owned balls, so j > i is a ghost too.
+                    continue;
+                }
                 for_neighbours(i, parts, &grid, cs, ci, skin, |j| buf.push(j));
                 buf[from..].sort_unstable();
                 *c = (buf.len() - from) as u32;
@@ -432,6 +439,11 @@ pub(crate) fn spatial_order_into(
     keys.extend((0..n).map(|i| (key(parts.pos[i]), i as u32)));
     keys.par_sort_unstable();
     order.extend(keys.iter().map(|&(_, i)| i));
+}
+
+/// The Morton key of cell `(cx, cy, cz)` (21 bits per axis).
+pub(crate) fn morton_key(cx: u64, cy: u64, cz: u64) -> u64 {
+    morton(cx) | (morton(cy) << 1) | (morton(cz) << 2)
 }
 
 /// Spreads the low 21 bits of `v` to every third bit (Morton interleave).

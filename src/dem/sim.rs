@@ -11,7 +11,7 @@ use super::bond::{Bond, BreakEvent, BrokenCounts};
 use super::neighbours::{spatial_order_into, Incidence, NeighbourScratch, Pair, PairOut};
 use super::params::{positive, BallMaterial, DemParams};
 use super::particles::{Particles, PermuteBuffers};
-use super::step::{Outputs, StageTimes};
+use super::step::{Outputs, StageTimes, WallSums};
 use super::wall::Wall;
 use super::watch::MoveWatch;
 use super::DemError;
@@ -29,6 +29,8 @@ pub(crate) struct Scratch {
     pub(crate) bond_inc_dirty: bool,
     pub(crate) contacts: usize,
     pub(crate) reorder: ReorderBuffers,
+    /// Each wall's partial sums of the last wall stage (reused).
+    pub(crate) wall_sums: Vec<WallSums>,
 }
 
 /// Reused buffers of a memory reorder ([`Simulation::reorder_spatially`]).
@@ -48,7 +50,7 @@ pub struct Simulation {
     /// walls themselves (velocity, servo) may be changed through `walls_mut`.
     pub(crate) walls: Vec<Wall>,
     /// Added only through `install_bond`, which marks the per-bond buffers for rebuilding.
-    pub(super) bonds: Vec<Bond>,
+    pub(crate) bonds: Vec<Bond>,
     /// Validated at construction and by `set_params`.
     pub(crate) params: DemParams,
     /// Time step (s); set only through methods, which check it against the critical step.
@@ -59,7 +61,7 @@ pub struct Simulation {
     /// Every bond that ended, in order: appended by the step and by deletions only.
     pub(crate) breaks: Vec<BreakEvent>,
     /// Bonds broken so far, counted with each entry of `breaks`.
-    pub(super) broken: BrokenCounts,
+    pub(crate) broken: BrokenCounts,
     pub(crate) pairs: Vec<Pair>,
     pub(crate) pos_at_rebuild: Vec<DVec3>,
     pub(crate) needs_rebuild: bool,
@@ -85,6 +87,11 @@ pub struct Simulation {
     /// a cache its owner arms again.
     #[serde(skip)]
     pub(crate) watch: MoveWatch,
+    /// The last `ghosts` balls are ghosts: copies of balls another process owns
+    /// (`crate::domain`), which this one reads in its pairs and bonds but does not move.
+    /// Zero outside a domain. Not saved: a saved state holds every ball as owned.
+    #[serde(skip)]
+    pub(crate) ghosts: usize,
 }
 
 impl Simulation {
@@ -111,7 +118,13 @@ impl Simulation {
             split_stages: false,
             reorder_every: 0,
             watch: MoveWatch::default(),
+            ghosts: 0,
         })
+    }
+
+    /// Number of balls this process owns and moves: all of them outside a domain.
+    pub(crate) fn owned(&self) -> usize {
+        self.particles.len() - self.ghosts
     }
 
     /// Watches every ball from `origin[i]`: from the next step on, each step flags the

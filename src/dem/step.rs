@@ -66,6 +66,29 @@ impl StageTimes {
     }
 }
 
+/// One wall's contact sums over the balls of this process: the normal force and the
+/// contact stiffness, exactly (order-independent), and the number of contacts.
+#[derive(Clone, Debug, Default)]
+pub struct WallSums {
+    pub force: ExactSum,
+    pub stiffness: ExactSum,
+    pub contacts: u64,
+}
+
+/// The global reductions inside a step, for balls split between processes
+/// (`crate::domain`). Alone, a process's sums are already the global ones.
+pub trait StepReduce {
+    /// Replaces each wall's partial sums by their sum over every process.
+    fn wall_sums(&mut self, sums: &mut [WallSums]);
+}
+
+/// The reductions of a process that holds every ball: nothing to do.
+pub(crate) struct Alone;
+
+impl StepReduce for Alone {
+    fn wall_sums(&mut self, _: &mut [WallSums]) {}
+}
+
 /// What a rebuild of the lists does with the per-pair and per-bond outputs (`pair_out`,
 /// `bond_out`), whose entries then belong to other pairs.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -96,6 +119,12 @@ impl Simulation {
     /// counters advance. Fails, leaving the state as it was at the failure, when a ball's
     /// speed becomes non-finite or exceeds `params.max_speed`.
     pub fn step(&mut self) -> Result<(), DemError> {
+        self.step_with(&mut Alone)
+    }
+
+    /// [`Simulation::step`], with the global sums of the walls' contacts (servo input) taken
+    /// through `reduce`: the seam where a domain's processes combine them (`crate::domain`).
+    pub(crate) fn step_with(&mut self, reduce: &mut dyn StepReduce) -> Result<(), DemError> {
         if self.dt.is_nan() || self.dt <= 0.0 {
             return Err(DemError::Invalid {
                 field: "dt".into(),
@@ -136,7 +165,11 @@ impl Simulation {
             let a = wall_area(&self.walls, w);
             self.scratch.areas.push(a);
         }
-        wall_stage(&self.particles, &mut self.walls, &self.scratch.areas);
+        let sums = &mut self.scratch.wall_sums;
+        sums.resize_with(self.walls.len(), WallSums::default);
+        wall_stage(&self.particles, &mut self.walls, sums);
+        reduce.wall_sums(sums);
+        wall_measures(&mut self.walls, sums, &self.scratch.areas);
         laps.lap(&mut self.times.walls);
 
         // 5. gather, 6. body forces, 7. damping + motion
@@ -148,6 +181,7 @@ impl Simulation {
             max_speed: self.params.max_speed,
             watch: watch.view(),
         };
+        let owned = self.owned();
         let report = if self.split_stages {
             self.split_motion(motion, &mut laps)
         } else {
@@ -160,6 +194,7 @@ impl Simulation {
                     bond_out: &self.scratch.bond_out,
                     walls: &self.walls,
                     pos0: &self.pos_at_rebuild,
+                    owned,
                 },
                 self.params.gravity,
                 motion,
@@ -207,6 +242,7 @@ impl Simulation {
     /// Stages 5–7 as three passes, each with its own timer (motion's lap is taken by the
     /// caller, after the walls move).
     fn split_motion(&mut self, motion: Motion, laps: &mut Laps) -> MotionReport {
+        let owned = self.owned();
         gather_stage(
             &mut self.particles,
             &self.scratch.pair_inc,
@@ -214,11 +250,12 @@ impl Simulation {
             &self.scratch.bond_inc,
             &self.scratch.bond_out,
             &self.walls,
+            owned,
         );
         laps.lap(&mut self.times.gather);
-        body_force_stage(&mut self.particles, self.params.gravity);
+        body_force_stage(&mut self.particles, self.params.gravity, owned);
         laps.lap(&mut self.times.body_forces);
-        motion_stage(&mut self.particles, &self.pos_at_rebuild, motion)
+        motion_stage(&mut self.particles, &self.pos_at_rebuild, motion, owned)
     }
 
     /// Makes sure the neighbour list and incidences match the current balls.
@@ -244,13 +281,14 @@ impl Simulation {
         if k > 0 && self.scratch.nbr.rebuilds % k == k - 1 {
             self.permute_spatially();
         }
-        let skin = self.params.skin;
+        let (skin, owned) = (self.params.skin, self.owned());
         build_pairs(
             &self.particles,
             skin,
             &self.pairs,
             &mut self.scratch.nbr,
             &mut self.scratch.new_pairs,
+            owned,
         );
         std::mem::swap(&mut self.pairs, &mut self.scratch.new_pairs);
         self.rebuild_pair_incidence(outputs);
@@ -261,10 +299,10 @@ impl Simulation {
         if self.scratch.bond_inc_dirty {
             self.rebuild_bond_incidence(outputs);
         }
-        let parts = &self.particles;
+        let (parts, owned) = (&self.particles, self.owned());
         self.walls.par_iter_mut().for_each(|w| {
             w.candidates.clear();
-            for i in 0..parts.len() {
+            for i in 0..owned {
                 if w.gap(parts.pos[i], parts.radius[i]).0 < skin {
                     w.candidates.push(i as u32);
                 }
@@ -483,52 +521,57 @@ pub(crate) fn bond_pair(p: &Particles, bd: &mut Bond, o: &mut PairOut, dt: f64) 
     0
 }
 
-/// Stage 4: ball–wall forces on each wall's candidates, and the wall's measured stress.
-fn wall_stage(p: &Particles, walls: &mut [Wall], areas: &[f64]) {
+/// Stage 4: ball–wall forces on each wall's candidates, and each wall's contact sums.
+fn wall_stage(p: &Particles, walls: &mut [Wall], sums: &mut [WallSums]) {
     /// Candidates per task: a box's z walls hold most of them, so one task per wall would
     /// leave a thread idle.
     const CHUNK: usize = 1024;
     walls
         .par_iter_mut()
-        .zip(areas.par_iter())
-        .for_each(|(w, &area)| {
+        .zip(sums.par_iter_mut())
+        .for_each(|(w, out)| {
             // Exact sums: the servo reads them, and they must not depend on the order of
-            // the candidates (ball index order, docs/physics.md §1.6) nor on how they are
-            // split between tasks.
+            // the candidates (ball index order, docs/physics.md §1.6), on how they are
+            // split between tasks, nor on how the balls are split between processes.
             let (shape, wall_kn) = (w.shape, w.kn);
-            let (sum, ksum, nc) = w
+            *out = w
                 .candidates
                 .par_chunks(CHUNK)
                 .zip(w.cand_force.par_chunks_mut(CHUNK))
                 .map(|(cands, forces)| {
-                    let (mut sum, mut ksum, mut nc) = (ExactSum::new(), ExactSum::new(), 0u32);
+                    let mut s = WallSums::default();
                     for (&i, f) in cands.iter().zip(forces) {
                         let i = i as usize;
                         let gap = shape.gap(p.pos[i], p.radius[i]).0;
                         if gap < 0.0 {
                             let k = series(p.kn[i], wall_kn);
                             *f = -k * gap;
-                            sum.add(*f);
-                            ksum.add(k);
-                            nc += 1;
+                            s.force.add(*f);
+                            s.stiffness.add(k);
+                            s.contacts += 1;
                         } else {
                             *f = 0.0;
                         }
                     }
-                    (sum, ksum, nc)
+                    s
                 })
-                .reduce(
-                    || (ExactSum::new(), ExactSum::new(), 0),
-                    |(mut s, mut k, n), (s2, k2, n2)| {
-                        s.merge(&s2);
-                        k.merge(&k2);
-                        (s, k, n + n2)
-                    },
-                );
-            let (sum, ksum) = (sum.value(), ksum.value());
-            w.normal_force = sum;
-            w.contacts = nc;
-            w.mean_stiffness = if nc > 0 { ksum / nc as f64 } else { 0.0 };
-            w.stress = if area > 0.0 { sum / area } else { 0.0 };
+                .reduce(WallSums::default, |mut a, b| {
+                    a.force.merge(&b.force);
+                    a.stiffness.merge(&b.stiffness);
+                    a.contacts += b.contacts;
+                    a
+                });
         });
+}
+
+/// Stage 4, end: each wall's measured force, contacts, mean stiffness and stress from its
+/// (global) contact sums.
+fn wall_measures(walls: &mut [Wall], sums: &[WallSums], areas: &[f64]) {
+    for ((w, s), &area) in walls.iter_mut().zip(sums).zip(areas) {
+        let (sum, ksum, nc) = (s.force.value(), s.stiffness.value(), s.contacts as u32);
+        w.normal_force = sum;
+        w.contacts = nc;
+        w.mean_stiffness = if nc > 0 { ksum / nc as f64 } else { 0.0 };
+        w.stress = if area > 0.0 { sum / area } else { 0.0 };
+    }
 }

@@ -1,0 +1,180 @@
+//! The communication a [`super::Domain`] needs, behind one trait: a handful of collectives.
+//! [`Alone`] is one process (every call is local), [`ThreadComm`] runs several ranks as
+//! threads of one process (tests of the decomposition without MPI), and `MpiComm`
+//! (`--features mpi`, `super::mpi`) goes to MPI through rsmpi.
+//!
+//! Every call is collective: all ranks make it, in the same order.
+
+use std::sync::{Arc, Barrier, Mutex};
+
+/// The collectives of a domain decomposition.
+pub trait Comm {
+    /// This process's rank, `0..size()`.
+    fn rank(&self) -> usize;
+    /// Number of ranks.
+    fn size(&self) -> usize;
+    /// Element-wise sum over the ranks, in place (integers: exact in any order).
+    fn sum_i64(&self, v: &mut [i64]);
+    /// Element-wise maximum over the ranks, in place (order-free).
+    fn max_f64(&self, v: &mut [f64]);
+    /// Sends `send[r]` to rank `r`, for every rank; returns what each rank sent here, by
+    /// rank.
+    fn all_to_all(&self, send: &[Vec<u8>]) -> Vec<Vec<u8>>;
+    /// The per-step exchange: `send` holds the values for ranks 0, 1, … back to back
+    /// (`send_counts[r]` for rank `r`); `recv` receives those of each rank back to back
+    /// (`recv_counts[s]` from rank `s`). Allocates nothing once its buffers have grown.
+    fn exchange_f64(
+        &self,
+        send: &[f64],
+        send_counts: &[usize],
+        recv: &mut [f64],
+        recv_counts: &[usize],
+    );
+    /// Rank `root`'s `bytes` on every rank.
+    fn broadcast(&self, root: usize, bytes: &mut Vec<u8>);
+}
+
+/// One process holding every ball: each collective is the identity.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Alone;
+
+impl Comm for Alone {
+    fn rank(&self) -> usize {
+        0
+    }
+    fn size(&self) -> usize {
+        1
+    }
+    fn sum_i64(&self, _: &mut [i64]) {}
+    fn max_f64(&self, _: &mut [f64]) {}
+    fn all_to_all(&self, send: &[Vec<u8>]) -> Vec<Vec<u8>> {
+        send.to_vec()
+    }
+    fn exchange_f64(&self, send: &[f64], _: &[usize], recv: &mut [f64], _: &[usize]) {
+        recv.copy_from_slice(send);
+    }
+    fn broadcast(&self, _: usize, _: &mut Vec<u8>) {}
+}
+
+/// Ranks as threads of one process, for tests: each thread holds one `ThreadComm` of a
+/// group made by [`ThreadComm::group`]. Collectives meet at a barrier and exchange
+/// through shared mailboxes; sums and maxima are taken in rank order.
+pub struct ThreadComm {
+    rank: usize,
+    shared: Arc<Shared>,
+}
+
+struct Shared {
+    size: usize,
+    barrier: Barrier,
+    /// `mail[from * size + to]`.
+    mail: Mutex<Vec<Vec<u8>>>,
+}
+
+impl ThreadComm {
+    /// A group of `size` ranks; give element `r` to the thread of rank `r`.
+    pub fn group(size: usize) -> Vec<ThreadComm> {
+        assert!(size > 0, "a group needs at least one rank");
+        let shared = Arc::new(Shared {
+            size,
+            barrier: Barrier::new(size),
+            mail: Mutex::new(vec![Vec::new(); size * size]),
+        });
+        (0..size)
+            .map(|rank| ThreadComm {
+                rank,
+                shared: shared.clone(),
+            })
+            .collect()
+    }
+
+    /// Element-wise fold of every rank's `v`, in rank order, into `v`.
+    fn reduce<T: Copy>(
+        &self,
+        v: &mut [T],
+        to: fn(T) -> [u8; 8],
+        from: fn([u8; 8]) -> T,
+        fold: fn(T, T) -> T,
+    ) {
+        let bytes: Vec<u8> = v.iter().flat_map(|&x| to(x)).collect();
+        let all = self.all_to_all(&vec![bytes; self.shared.size]);
+        for (k, x) in v.iter_mut().enumerate() {
+            let word = |b: &Vec<u8>| from(b[8 * k..8 * k + 8].try_into().unwrap());
+            *x = all
+                .iter()
+                .skip(1)
+                .fold(word(&all[0]), |acc, b| fold(acc, word(b)));
+        }
+    }
+}
+
+impl Comm for ThreadComm {
+    fn rank(&self) -> usize {
+        self.rank
+    }
+    fn size(&self) -> usize {
+        self.shared.size
+    }
+    fn sum_i64(&self, v: &mut [i64]) {
+        self.reduce(v, i64::to_le_bytes, i64::from_le_bytes, |a, b| a + b);
+    }
+    fn max_f64(&self, v: &mut [f64]) {
+        self.reduce(v, f64::to_le_bytes, f64::from_le_bytes, f64::max);
+    }
+    fn all_to_all(&self, send: &[Vec<u8>]) -> Vec<Vec<u8>> {
+        let (n, me) = (self.shared.size, self.rank);
+        assert_eq!(send.len(), n, "one message per rank");
+        {
+            let mut mail = self.shared.mail.lock().unwrap();
+            for (to, m) in send.iter().enumerate() {
+                mail[me * n + to] = m.clone();
+            }
+        }
+        self.shared.barrier.wait();
+        let recv = {
+            let mut mail = self.shared.mail.lock().unwrap();
+            (0..n)
+                .map(|from| std::mem::take(&mut mail[from * n + me]))
+                .collect()
+        };
+        self.shared.barrier.wait();
+        recv
+    }
+    fn exchange_f64(
+        &self,
+        send: &[f64],
+        send_counts: &[usize],
+        recv: &mut [f64],
+        recv_counts: &[usize],
+    ) {
+        let mut msgs = Vec::with_capacity(send_counts.len());
+        let mut at = 0;
+        for &c in send_counts {
+            msgs.push(
+                send[at..at + c]
+                    .iter()
+                    .flat_map(|x| x.to_le_bytes())
+                    .collect(),
+            );
+            at += c;
+        }
+        let got = self.all_to_all(&msgs);
+        let mut at = 0;
+        for (m, &c) in got.iter().zip(recv_counts) {
+            assert_eq!(m.len(), 8 * c, "exchange: unexpected message length");
+            for (k, x) in recv[at..at + c].iter_mut().enumerate() {
+                *x = f64::from_le_bytes(m[8 * k..8 * k + 8].try_into().unwrap());
+            }
+            at += c;
+        }
+    }
+    fn broadcast(&self, root: usize, bytes: &mut Vec<u8>) {
+        let n = self.shared.size;
+        let send: Vec<Vec<u8>> = if self.rank == root {
+            vec![bytes.clone(); n]
+        } else {
+            vec![Vec::new(); n]
+        };
+        *bytes = std::mem::take(&mut self.all_to_all(&send)[root]);
+    }
+}

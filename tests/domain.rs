@@ -1,0 +1,162 @@
+//! The engine split over ranks (`sanding::domain`) gives bitwise the state of one process:
+//! ranks run as threads ([`ThreadComm`]), so these tests need no MPI. The same checks run
+//! under `mpirun` in `.ci/mpi-check`.
+
+use std::rc::Rc;
+
+use sanding::bench::{prepare, BenchModel};
+use sanding::dem::{BondMaterial, Servo, Simulation};
+use sanding::domain::comm::{Comm, ThreadComm};
+use sanding::domain::Domain;
+
+/// A small bonded packing in a box whose six walls are under servo control.
+fn specimen(bonded: bool) -> Simulation {
+    let mut sim = prepare(None, None, 1500, BenchModel::Table2, 7).unwrap();
+    if bonded {
+        sim.bond_random_contacts(0.5, (1e-3, 1.0), 1e-9, &BondMaterial::default())
+            .unwrap();
+        let crit = sim.critical_timestep() * sim.params().timestep_safety;
+        if crit < sim.dt() {
+            sim.set_timestep(crit).unwrap();
+        }
+    }
+    for w in sim.walls_mut() {
+        w.servo = Some(Servo::new(2e6));
+    }
+    sim
+}
+
+/// Runs `f` on `ranks` thread-ranks, each with its own `Comm`; returns rank 0's result.
+fn on_ranks<T: Send + 'static>(
+    ranks: usize,
+    f: impl Fn(Rc<dyn Comm>) -> Option<T> + Send + Sync + Clone + 'static,
+) -> T {
+    let handles: Vec<_> = ThreadComm::group(ranks)
+        .into_iter()
+        .map(|c| {
+            let f = f.clone();
+            std::thread::spawn(move || f(Rc::new(c)))
+        })
+        .collect();
+    let mut out = None;
+    for (r, h) in handles.into_iter().enumerate() {
+        let got = h.join().expect("a rank panicked");
+        if r == 0 {
+            out = got;
+        }
+    }
+    out.expect("rank 0 returns the result")
+}
+
+const STEPS: u64 = 300;
+
+#[test]
+fn any_number_of_ranks_steps_bitwise_as_one_process() {
+    for bonded in [false, true] {
+        let base = specimen(bonded);
+        let mut alone = base.clone();
+        alone.run(STEPS).unwrap();
+        let want = alone.state_hash();
+        assert!(
+            alone.rebuilds() > 1,
+            "the run must cross neighbour rebuilds"
+        );
+        assert_eq!(
+            !alone.breaks().is_empty(),
+            bonded,
+            "bonds must break in the bonded run"
+        );
+        assert!(
+            alone.walls().iter().all(|w| w.contacts > 0),
+            "every servo wall must be loaded"
+        );
+        for ranks in 1..=4 {
+            let b = base.clone();
+            let (full, ghosts, contacts, bonds) = on_ranks(ranks, move |comm| {
+                let mut d = Domain::distribute(b.clone(), comm).unwrap();
+                d.run(STEPS).unwrap();
+                let (ghosts, contacts, bonds) =
+                    (d.ghost_count(), d.contact_count(), d.intact_bond_count());
+                d.gather().map(|s| (s, ghosts, contacts, bonds))
+            });
+            assert_eq!(full.state_hash(), want, "bonded {bonded}, {ranks} ranks");
+            assert_eq!(
+                full.breaks(),
+                alone.breaks(),
+                "{ranks} ranks: the break log"
+            );
+            assert_eq!(
+                full.broken(),
+                alone.broken(),
+                "{ranks} ranks: broken counts"
+            );
+            assert_eq!(contacts, alone.contact_count(), "{ranks} ranks: contacts");
+            assert_eq!(bonds, alone.intact_bond_count(), "{ranks} ranks: bonds");
+            assert_eq!(ghosts > 0, ranks > 1, "{ranks} ranks: {ghosts} ghosts");
+        }
+    }
+}
+
+#[test]
+fn a_state_saved_on_three_ranks_loads_on_two_and_goes_on_as_one_run() {
+    let base = specimen(true);
+    let mut alone = base.clone();
+    alone.run(2 * STEPS).unwrap();
+    let dir = std::env::temp_dir().join(format!("sanding-domain-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("state.bin");
+    let (b, p) = (base.clone(), path.clone());
+    on_ranks(3, move |comm| {
+        let mut d = Domain::distribute(b.clone(), comm).unwrap();
+        d.run(STEPS).unwrap();
+        d.save(&p).unwrap();
+        (d.rank() == 0).then_some(())
+    });
+    let p = path.clone();
+    let two = on_ranks(2, move |comm| {
+        let mut d = Domain::load(&p, comm).unwrap();
+        d.run(STEPS).unwrap();
+        d.gather()
+    });
+    assert_eq!(two.state_hash(), alone.state_hash());
+    assert!(
+        !alone.breaks().is_empty(),
+        "bonds must break for the log to be checked"
+    );
+    assert_eq!(two.breaks(), alone.breaks());
+    assert_eq!(two.broken(), alone.broken());
+    // The file is an ordinary state: one process goes on from it alike.
+    let mut one = Simulation::load(&path).unwrap();
+    one.run(STEPS).unwrap();
+    assert_eq!(one.state_hash(), alone.state_hash());
+    assert_eq!(one.breaks(), alone.breaks());
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn an_error_on_one_rank_stops_every_rank_with_its_message() {
+    let mut base = specimen(false);
+    // One ball far too fast: its owner finds the run unstable at the first step.
+    let id = base.particles.id()[0];
+    base.particles.vel_mut()[0] = glam::DVec3::new(1e6, 0.0, 0.0);
+    let msgs = on_ranks(3, move |comm| {
+        let rank = comm.rank();
+        let mut d = Domain::distribute(base.clone(), comm.clone()).unwrap();
+        let e = d.run(10).expect_err("every rank fails");
+        // Gather every rank's message on rank 0.
+        let all = comm.all_to_all(&vec![e.to_string().into_bytes(); comm.size()]);
+        (rank == 0).then(|| {
+            all.into_iter()
+                .map(|m| String::from_utf8(m).unwrap())
+                .collect::<Vec<_>>()
+        })
+    });
+    let unstable = format!("ball id {id} ");
+    assert!(msgs.iter().all(|m| m.contains(&unstable)), "{msgs:?}");
+    assert_eq!(
+        msgs.iter()
+            .filter(|m| m.starts_with("on another rank"))
+            .count(),
+        2
+    );
+}
