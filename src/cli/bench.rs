@@ -217,9 +217,27 @@ fn parse_box(s: &str) -> anyhow::Result<(DVec3, DVec3)> {
 pub fn run(a: BenchArgs) -> anyhow::Result<()> {
     #[cfg(feature = "mpi")]
     if sanding::domain::mpi::launched_by_mpirun() {
-        let comm = Rc::new(sanding::domain::mpi::MpiComm::init().map_err(anyhow::Error::msg)?);
-        let rank = comm.rank();
-        let result = packing_bench(a, Some(comm));
+        if a.threads == Some(0) {
+            bail!("--threads must be at least 1");
+        }
+        // The node's cores shared between the ranks started on it.
+        let threads = a.threads.unwrap_or(
+            (std::thread::available_parallelism().map_or(1, |n| n.get())
+                / sanding::domain::mpi::local_ranks())
+            .max(1),
+        );
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()?;
+        // MPI is initialised and called on the one worker thread that runs this closure
+        // (MPI_THREAD_FUNNELED), so the rank's stepping joins its pool without a hand-off.
+        let (rank, result) = pool.install(|| match sanding::domain::mpi::MpiComm::init() {
+            Ok(c) => {
+                let comm: Rc<dyn Comm> = Rc::new(c);
+                (comm.rank(), packing_bench(a, Some(comm)))
+            }
+            Err(e) => (0, Err(anyhow::Error::msg(e))),
+        });
         if rank != 0 {
             // Rank 0 reports; the others only say whether they failed (MPI is finalised
             // when the last reference to the communicator goes, before the exit).
@@ -259,17 +277,7 @@ fn packing_bench(a: BenchArgs, comm: Option<Rc<dyn Comm>>) -> anyhow::Result<()>
     if a.threads == Some(0) {
         bail!("--threads must be at least 1");
     }
-    let threads = a.threads.unwrap_or(match comm {
-        // The node's cores shared between the ranks started on it.
-        #[cfg(feature = "mpi")]
-        Some(_) => (std::thread::available_parallelism().map_or(1, |n| n.get())
-            / sanding::domain::mpi::local_ranks())
-        .max(1),
-        _ => 0,
-    });
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()?;
+    let threads = a.threads.unwrap_or(0);
     let bounds = a.r#box.as_deref().map(parse_box).transpose()?;
     let mut packing = a
         .packing
@@ -442,16 +450,12 @@ fn packing_bench(a: BenchArgs, comm: Option<Rc<dyn Comm>>) -> anyhow::Result<()>
         Ok(())
     };
     match comm {
-        None => pool.install(|| body(None)),
-        // MPI is called from the main thread only (MPI_THREAD_FUNNELED), so the work runs
-        // here, with rayon's global pool of this rank's threads.
-        Some(c) => {
-            drop(pool);
-            rayon::ThreadPoolBuilder::new()
-                .num_threads(threads)
-                .build_global()?;
-            body(Some(c))
-        }
+        None => rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()?
+            .install(|| body(None)),
+        // Already on the rank's pool (see `run`).
+        Some(c) => body(Some(c)),
     }
 }
 
