@@ -364,6 +364,8 @@ fn any_memory_order_gives_the_same_results() {
                 s.reorder(&order).unwrap();
                 s.set_reorder_every(1);
             }
+            // The critical time step sums each ball's stiffnesses in partner-id order.
+            let mut dts = vec![s.critical_timestep().to_bits()];
             let mut ratios = Vec::new();
             let mut stresses = Vec::new();
             for k in 0..400u64 {
@@ -376,6 +378,7 @@ fn any_memory_order_gives_the_same_results() {
                 if k % 20 == 0 {
                     let r = s.equilibrium_ratio();
                     ratios.push((r.mean.to_bits(), r.max.to_bits()));
+                    dts.push(s.critical_timestep().to_bits());
                 }
                 stresses.push(
                     s.walls()
@@ -395,6 +398,7 @@ fn any_memory_order_gives_the_same_results() {
                 ratios,
                 stresses,
                 s.particles.total_true_mass().to_bits(),
+                dts,
             )
         })
     };
@@ -410,6 +414,10 @@ fn any_memory_order_gives_the_same_results() {
         );
         assert!(shuffled.3 == plain.3, "wall stresses, {threads} thread(s)");
         assert_eq!(shuffled.4, plain.4, "total mass, {threads} thread(s)");
+        assert_eq!(
+            shuffled.5, plain.5,
+            "critical time step, {threads} thread(s)"
+        );
     }
 }
 

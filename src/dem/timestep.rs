@@ -1,6 +1,7 @@
 //! Critical time step and density scaling (docs/physics.md §3).
 
 use super::contact::series;
+use super::neighbours::Incidence;
 use super::sim::{contact_point, Simulation};
 use super::step::Outputs;
 use super::DemError;
@@ -8,30 +9,34 @@ use super::DemError;
 impl Simulation {
     /// Per-ball translational and rotational stiffness (docs/physics.md §3): contacts in touch, intact
     /// bonds and touching walls. A ball with nothing touching it gets its own `kn` as floor.
+    /// Each ball's terms are summed in its partners' id order, then wall by wall, so the
+    /// result does not depend on memory order (docs/physics.md §1.6).
     fn ball_stiffness(&self) -> (Vec<f64>, Vec<f64>) {
         let p = &self.particles;
         let n = p.len();
         let mut kt = vec![0.0; n];
         let mut kr = vec![0.0; n];
-        for q in &self.pairs {
-            let (a, b) = (q.a as usize, q.b as usize);
-            let dist = (p.pos[b] - p.pos[a]).length();
-            if dist >= p.radius[a] + p.radius[b] {
-                continue;
+        let (pair_inc, bond_inc) = (&self.scratch.pair_inc, &self.scratch.bond_inc);
+        for i in 0..n {
+            for k in row(pair_inc, i) {
+                let q = &self.pairs[k];
+                let (a, b) = (q.a as usize, q.b as usize);
+                let dist = (p.pos[b] - p.pos[a]).length();
+                if dist >= p.radius[a] + p.radius[b] {
+                    continue;
+                }
+                let xc = contact_point(p, a, b);
+                kt[i] += series(p.kn[a], p.kn[b]) + series(p.ks[a], p.ks[b]);
+                kr[i] += series(p.ks[a], p.ks[b]) * (xc - p.pos[i]).length_squared();
             }
-            let kn = series(p.kn[a], p.kn[b]);
-            let ks = series(p.ks[a], p.ks[b]);
-            let xc = contact_point(p, a, b);
-            for i in [a, b] {
-                kt[i] += kn + ks;
-                kr[i] += ks * (xc - p.pos[i]).length_squared();
-            }
-        }
-        for bd in self.bonds.iter().filter(|b| b.is_intact()) {
-            let (a, b) = (bd.a as usize, bd.b as usize);
-            let (area, inertia, polar) = (bd.area(), bd.inertia(), bd.polar());
-            let xc = contact_point(p, a, b);
-            for i in [a, b] {
+            for k in row(bond_inc, i) {
+                let bd = &self.bonds[k];
+                if !bd.is_intact() {
+                    continue;
+                }
+                let (a, b) = (bd.a as usize, bd.b as usize);
+                let (area, inertia, polar) = (bd.area(), bd.inertia(), bd.polar());
+                let xc = contact_point(p, a, b);
                 kt[i] += (bd.kn + bd.ks) * area;
                 kr[i] += bd.kn * inertia
                     + bd.ks * polar
@@ -104,4 +109,11 @@ impl Simulation {
         let p = &self.particles;
         p.mass.iter().zip(&p.true_mass).any(|(a, b)| a != b)
     }
+}
+
+/// The items of ball `i`'s incidence row, in its partners' id order.
+fn row(inc: &Incidence, i: usize) -> impl Iterator<Item = usize> + '_ {
+    inc.entries[inc.start[i] as usize..inc.start[i + 1] as usize]
+        .iter()
+        .map(|&e| (e >> 1) as usize)
 }
