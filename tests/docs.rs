@@ -319,3 +319,41 @@ fn castlegate_figures_quoted_are_the_records() {
         "docs/lab.md: no \"{want}\""
     );
 }
+
+/// The MPI figures in docs/mpi.md and docs/performance.md are what `docs/mpi_scaling.py`
+/// prints from the committed measurements (skipped without python3, unless `CI` is set).
+#[test]
+fn mpi_cost_and_scaling_figures_are_the_scripts_output() {
+    let run = |args: &[&str]| {
+        let out = std::process::Command::new("python3")
+            .arg(root().join("docs/mpi_scaling.py"))
+            .args(args)
+            .current_dir(root())
+            .output();
+        match out {
+            Ok(o) if o.status.success() => Some(String::from_utf8(o.stdout).unwrap()),
+            Ok(o) => panic!(
+                "mpi_scaling.py failed: {}",
+                String::from_utf8_lossy(&o.stderr)
+            ),
+            Err(e) if std::env::var_os("CI").is_none() => {
+                eprintln!("skipped: python3 not found ({e})");
+                None
+            }
+            Err(e) => panic!("python3 not found ({e}), and CI is set"),
+        }
+    };
+    let Some(scaling) = run(&[]) else { return };
+    let perf = std::fs::read_to_string(root().join("docs/performance.md")).unwrap();
+    assert!(
+        perf.contains(scaling.trim()),
+        "regenerate the scaling block of docs/performance.md: python3 docs/mpi_scaling.py"
+    );
+    let rounds = run(&["--rounds", "docs/mpi-rounds.jsonl"]).unwrap();
+    let mpi = std::fs::read_to_string(root().join("docs/mpi.md")).unwrap();
+    assert!(
+        mpi.contains(rounds.trim()),
+        "regenerate docs/mpi.md's cost table: python3 docs/mpi_scaling.py --rounds \
+         docs/mpi-rounds.jsonl"
+    );
+}

@@ -134,6 +134,51 @@ pub struct DomainFigures {
     pub comm_seconds: f64,
     /// The largest rank's step time without communication over the mean of the ranks'.
     pub imbalance: f64,
+    /// Ghosts over owned balls, all ranks.
+    pub ghost_fraction: f64,
+    /// Share of the timed wall time in communication (the ranks' mean).
+    pub comm_share: f64,
+    /// Measured after the timed steps: the time of one small all-reduce (s), the
+    /// per-message cost, and the bandwidth of a large exchange between ranks (bytes/s),
+    /// the per-byte cost; the inputs of docs/performance.md's scaling estimate.
+    pub latency_seconds: f64,
+    pub bandwidth_bytes_per_s: f64,
+    /// The ghost shell's width (m) and the balls per m³ of their bounding box: the
+    /// geometry of the scaling estimate.
+    pub shell_m: f64,
+    pub balls_per_m3: f64,
+}
+
+/// The per-message and per-byte costs of `comm`: the mean time of 200 one-word
+/// all-reduces, and the bytes per second of 20 exchanges of 1 MiB with every other rank
+/// (the slowest rank's time). Collective: every rank calls it.
+pub fn comm_costs(comm: &dyn Comm) -> (f64, f64) {
+    let mut w = [0i64];
+    comm.sum_i64(&mut w);
+    let t0 = Instant::now();
+    for _ in 0..200 {
+        comm.sum_i64(&mut w);
+    }
+    let latency = t0.elapsed().as_secs_f64() / 200.0;
+    let n = comm.size();
+    if n == 1 {
+        return (latency, f64::INFINITY);
+    }
+    let per = (1 << 20) / 8;
+    let counts: Vec<usize> = (0..n)
+        .map(|r| if r == comm.rank() { 0 } else { per })
+        .collect();
+    let send = vec![1.0; per * (n - 1)];
+    let mut recv = vec![0.0; per * (n - 1)];
+    comm.sum_i64(&mut w);
+    let t0 = Instant::now();
+    for _ in 0..20 {
+        comm.exchange_f64(&send, &counts, &mut recv, &counts);
+    }
+    let mut t = [t0.elapsed().as_secs_f64()];
+    comm.max_f64(&mut t);
+    let bytes = 20.0 * (8 * per * (n - 1)) as f64;
+    (latency, bytes / t[0])
 }
 
 /// The exact sum over the ranks of `x`.
@@ -179,6 +224,8 @@ pub fn run_case_domain(
         d.ghost_count(),
     );
     let n = d.sum(d.owned() as u64) as usize;
+    let (latency_seconds, bandwidth_bytes_per_s) = comm_costs(&*comm);
+    let volume = d.bounding_box_volume();
     if let Some(path) = save {
         d.save(path)?;
     }
@@ -221,6 +268,12 @@ pub fn run_case_domain(
             } else {
                 1.0
             },
+            ghost_fraction: ghosts as f64 / n.max(1) as f64,
+            comm_share: comm_seconds / wall.max(1e-300),
+            latency_seconds,
+            bandwidth_bytes_per_s,
+            shell_m: d.shell(),
+            balls_per_m3: n as f64 / volume,
         }),
     }))
 }

@@ -38,6 +38,22 @@ pub enum Model {
 /// particle-steps per second, stage times and a state hash that does not depend on
 /// --threads.
 ///
+/// Under mpirun (a build with `--features mpi`, docs/mpi.md) the packing is split over the
+/// ranks by space, with the same state hash for any number of ranks; --json then adds to
+/// each case:
+///
+///   ranks                 MPI ranks
+///   threads_per_rank      worker threads of each rank
+///   ghosts                ghost balls over all ranks at the end
+///   ghost_fraction        ghosts over balls
+///   comm_seconds          seconds in communication per rank (the ranks' mean), timed steps
+///   comm_share            comm_seconds over the timed wall time
+///   imbalance             the slowest rank's step time without communication over the mean
+///   latency_seconds       one small all-reduce, measured after the steps (per message)
+///   bandwidth_bytes_per_s an exchange of 1 MiB with every other rank (per byte)
+///   shell_m               the ghost shell's width (m)
+///   balls_per_m3          balls over the volume of their centres' bounding box
+///
 /// Real workload (--preset NAME or --scenario FILE): prepares the scenario's drilled
 /// specimen as `sanding run` does (from or into --specimen-cache), runs its pre-flow steps
 /// untimed, then times --iterations coupled flow iterations (fewer if the schedule ends).
@@ -368,9 +384,21 @@ fn packing_bench(a: BenchArgs, comm: Option<Rc<dyn Comm>>) -> anyhow::Result<()>
                             "case {} ({} ranks x {} threads, model {model:?})",
                             r.case, d.ranks, d.threads_per_rank
                         );
-                        println!("  ghosts               {}", d.ghosts);
-                        println!("  comm seconds         {:.3} per rank", d.comm_seconds);
+                        println!(
+                            "  ghosts               {} ({:.2} % of the balls)",
+                            d.ghosts,
+                            100.0 * d.ghost_fraction
+                        );
+                        println!(
+                            "  comm seconds         {:.3} per rank ({:.1} % of the time)",
+                            d.comm_seconds,
+                            100.0 * d.comm_share
+                        );
                         println!("  imbalance            {:.3} (max / mean)", d.imbalance);
+                        println!(
+                            "  all-reduce latency   {:.2e} s, exchange {:.2e} bytes/s",
+                            d.latency_seconds, d.bandwidth_bytes_per_s
+                        );
                     }
                 }
                 println!("  particles            {}", r.particles);

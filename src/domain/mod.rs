@@ -486,6 +486,19 @@ impl Domain {
         self.sum(local as u64) as usize
     }
 
+    /// The ghost shell's width (m), the same on every rank.
+    pub fn shell(&self) -> f64 {
+        self.shell
+    }
+
+    /// Volume of the bounding box of every rank's owned balls' centres (m³).
+    pub fn bounding_box_volume(&self) -> f64 {
+        let (lo, hi) = bounds(&self.sim.particles.pos[..self.sim.owned()]);
+        let mut ext = [-lo.x, -lo.y, -lo.z, hi.x, hi.y, hi.z];
+        self.comm.max_f64(&mut ext);
+        (ext[3] + ext[0]) * (ext[4] + ext[1]) * (ext[5] + ext[2])
+    }
+
     /// Ghosts over all ranks.
     pub fn ghost_count(&self) -> usize {
         self.sum(self.sim.ghosts as u64) as usize
