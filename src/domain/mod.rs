@@ -24,12 +24,12 @@ pub mod decompose;
 #[cfg(feature = "mpi")]
 pub mod mpi;
 
-use std::collections::HashMap;
 use std::path::Path;
 use std::rc::Rc;
 use std::time::Instant;
 
 use glam::DVec3;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::dem::{Bond, BondState, BreakEvent, BrokenCounts, DemError, Simulation, Wall, WallSums};
@@ -103,6 +103,33 @@ fn ball(p: &Particles, pos0: &[DVec3], i: usize) -> Ball {
     }
 }
 
+/// Room for `n` more balls in every array.
+fn reserve(p: &mut Particles, pos0: &mut Vec<DVec3>, n: usize) {
+    for v in [
+        &mut p.pos,
+        &mut p.vel,
+        &mut p.omega,
+        &mut p.force,
+        &mut p.moment,
+    ] {
+        v.reserve(n);
+    }
+    p.body_force.reserve(n);
+    pos0.reserve(n);
+    p.id.reserve(n);
+    for v in [
+        &mut p.radius,
+        &mut p.mass,
+        &mut p.inertia,
+        &mut p.true_mass,
+        &mut p.kn,
+        &mut p.ks,
+        &mut p.friction,
+    ] {
+        v.reserve(n);
+    }
+}
+
 fn push_ball(p: &mut Particles, pos0: &mut Vec<DVec3>, b: &Ball) {
     p.id.push(b.id);
     p.pos.push(b.pos);
@@ -166,7 +193,7 @@ pub struct Domain {
     send_buf: Vec<f64>,
     recv_buf: Vec<f64>,
     /// Local index of each id held here (owned or ghost).
-    index: HashMap<u64, u32>,
+    index: IdMap,
     /// Bonds that ended on this rank's watch (the lower-id ball owned here), in step order.
     breaks: Vec<BreakEvent>,
     /// The break log and counts of the state the domain started from (the log on rank 0
@@ -216,7 +243,7 @@ impl Domain {
             recv_counts: vec![0; size],
             send_buf: Vec::new(),
             recv_buf: Vec::new(),
-            index: HashMap::new(),
+            index: IdMap::default(),
             breaks: Vec::new(),
             start_breaks,
             start_broken,
@@ -344,7 +371,7 @@ impl Domain {
         let s = &self.sim;
         let p = &s.particles;
         let n = s.owned();
-        let owned_lower = |a: u64, b: u64| (self.index[&a.min(b)] as usize) < n;
+        let owned_lower = |a: u64, b: u64| (self.index.get(a.min(b)).unwrap() as usize) < n;
         let m = Message {
             balls: (0..n).map(|i| ball(p, &s.pos_at_rebuild, i)).collect(),
             pairs: histories(s, |(a, b)| owned_lower(a, b)),
@@ -376,12 +403,8 @@ impl Domain {
         for b in &all.balls {
             push_ball(&mut full.particles, &mut full.pos_at_rebuild, b);
         }
-        let index: HashMap<u64, u32> = all
-            .balls
-            .iter()
-            .enumerate()
-            .map(|(k, b)| (b.id, k as u32))
-            .collect();
+        let mut index = IdMap::default();
+        index.set(all.balls.iter().map(|b| b.id));
         full.pairs = local_pairs(&all.pairs, &index, usize::MAX);
         full.bonds = local_bonds(&all.bonds, &index, usize::MAX);
         full.broken = self.start_broken;
@@ -539,7 +562,7 @@ impl Domain {
         }
         let n = self.sim.owned();
         for e in self.sim.breaks.drain(..) {
-            if (self.index[&e.id_a.min(e.id_b)] as usize) < n {
+            if (self.index.get(e.id_a.min(e.id_b)).unwrap() as usize) < n {
                 self.breaks.push(e);
             }
         }
@@ -645,22 +668,46 @@ impl Domain {
         let n = owned.len();
         s.particles = Particles::default();
         s.pos_at_rebuild.clear();
+        reserve(&mut s.particles, &mut s.pos_at_rebuild, n + ghosts.len());
         for b in owned.iter().chain(&ghosts) {
             push_ball(&mut s.particles, &mut s.pos_at_rebuild, b);
         }
         s.ghosts = ghosts.len();
-        self.index = s
-            .particles
-            .id
-            .iter()
-            .enumerate()
-            .map(|(k, &id)| (id, k as u32))
-            .collect();
+        self.index.set(s.particles.id.iter().copied());
         s.pairs = local_pairs(&pairs, &self.index, n);
         s.bonds = local_bonds(&bonds, &self.index, n);
         s.watch.disarm();
         s.scratch.bond_inc_dirty = true;
         s.rebuild(Outputs::Zero);
+    }
+}
+
+/// Local index by ball id: a dense array over the ids (ids are never reused and run from
+/// 0 to the largest given out), as LAMMPS's `atom_modify map array`: one load per lookup.
+#[derive(Clone, Debug, Default)]
+struct IdMap {
+    slot: Vec<u32>,
+}
+
+impl IdMap {
+    const ABSENT: u32 = u32::MAX;
+
+    /// Maps the `k`-th of `ids` to `k`, and no other id.
+    fn set(&mut self, ids: impl Iterator<Item = u64> + Clone) {
+        let top = ids.clone().max().map_or(0, |m| m as usize + 1);
+        self.slot.clear();
+        self.slot.resize(top, Self::ABSENT);
+        for (k, id) in ids.enumerate() {
+            self.slot[id as usize] = k as u32;
+        }
+    }
+
+    #[inline]
+    fn get(&self, id: u64) -> Option<u32> {
+        self.slot
+            .get(id as usize)
+            .copied()
+            .filter(|&k| k != Self::ABSENT)
     }
 }
 
@@ -716,40 +763,36 @@ fn bond_records(s: &Simulation, keep: impl Fn((u64, u64)) -> bool) -> Vec<BondRe
 
 /// The pairs among the balls of `index` with at least one of the first `owned`, in local
 /// indices, sorted by key (duplicates, sent by two ranks, are equal and dropped).
-fn local_pairs(
-    h: &[History],
-    index: &HashMap<u64, u32>,
-    owned: usize,
-) -> Vec<crate::dem::neighbours::Pair> {
+fn local_pairs(h: &[History], index: &IdMap, owned: usize) -> Vec<crate::dem::neighbours::Pair> {
     let mut out: Vec<_> = h
-        .iter()
+        .par_iter()
         .filter_map(|&(a, b, fs)| {
-            let (ia, ib) = (*index.get(&a)?, *index.get(&b)?);
+            let (ia, ib) = (index.get(a)?, index.get(b)?);
             ((ia as usize) < owned || (ib as usize) < owned)
                 .then_some(crate::dem::neighbours::Pair { a: ia, b: ib, fs })
         })
         .collect();
-    out.sort_unstable_by_key(|q| q.key());
+    out.par_sort_unstable_by_key(|q| q.key());
     out.dedup_by_key(|q| q.key());
     out
 }
 
 /// The bonds among the balls of `index` with at least one of the first `owned`, in local
 /// indices and ball-index order (duplicates dropped).
-fn local_bonds(recs: &[BondRec], index: &HashMap<u64, u32>, owned: usize) -> Vec<Bond> {
+fn local_bonds(recs: &[BondRec], index: &IdMap, owned: usize) -> Vec<Bond> {
     let mut out: Vec<(u64, u64, Bond)> = recs
-        .iter()
+        .par_iter()
         .filter_map(|&(a, b, mut bd)| {
-            let (ia, ib) = (*index.get(&a)?, *index.get(&b)?);
+            let (ia, ib) = (index.get(a)?, index.get(b)?);
             bd.a = ia;
             bd.b = ib;
             ((ia as usize) < owned || (ib as usize) < owned).then_some((a, b, bd))
         })
         .collect();
-    out.sort_unstable_by_key(|r| (r.0, r.1));
+    out.par_sort_unstable_by_key(|r| (r.0, r.1));
     out.dedup_by_key(|r| (r.0, r.1));
     let mut bonds: Vec<Bond> = out.into_iter().map(|r| r.2).collect();
-    bonds.sort_unstable_by_key(|b| (b.a.min(b.b), b.a.max(b.b)));
+    bonds.par_sort_unstable_by_key(|b| (b.a.min(b.b), b.a.max(b.b)));
     bonds
 }
 
