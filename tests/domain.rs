@@ -160,3 +160,49 @@ fn an_error_on_one_rank_stops_every_rank_with_its_message() {
         2
     );
 }
+
+#[test]
+fn deleting_balls_by_id_on_ranks_equals_one_process() {
+    let base = specimen(true);
+    let doomed = |s: &Simulation| -> Vec<u64> {
+        s.particles
+            .id()
+            .iter()
+            .copied()
+            .filter(|id| id % 13 == 5)
+            .collect()
+    };
+    let mut alone = base.clone();
+    alone.run(STEPS / 2).unwrap();
+    let ids = doomed(&alone);
+    let mask: Vec<bool> = alone
+        .particles
+        .id()
+        .iter()
+        .map(|id| ids.contains(id))
+        .collect();
+    let mass = alone.delete_balls(&mask).unwrap();
+    alone.run(STEPS / 2).unwrap();
+    assert!(alone
+        .breaks()
+        .iter()
+        .any(|e| e.mode == sanding::dem::BreakMode::Removal));
+    for ranks in [2, 3] {
+        let (b, ids) = (base.clone(), ids.clone());
+        let (full, got) = on_ranks(ranks, move |comm| {
+            let mut d = Domain::distribute(b.clone(), comm).unwrap();
+            d.run(STEPS / 2).unwrap();
+            let m = d.delete_ids(&ids).unwrap();
+            d.run(STEPS / 2).unwrap();
+            d.gather().map(|s| (s, m))
+        });
+        assert_eq!(got.to_bits(), mass.to_bits(), "{ranks} ranks: removed mass");
+        assert_eq!(full.state_hash(), alone.state_hash(), "{ranks} ranks");
+        assert_eq!(full.breaks(), alone.breaks(), "{ranks} ranks: break log");
+        assert_eq!(
+            full.broken(),
+            alone.broken(),
+            "{ranks} ranks: broken counts"
+        );
+    }
+}

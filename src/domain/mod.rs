@@ -32,7 +32,9 @@ use glam::DVec3;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::dem::{Bond, BondState, BreakEvent, BrokenCounts, DemError, Simulation, Wall, WallSums};
+use crate::dem::{
+    Bond, BondState, BreakEvent, BreakMode, BrokenCounts, DemError, Simulation, Wall, WallSums,
+};
 use crate::dem::{Outputs, Particles, StepReduce};
 use crate::exact::{ExactSum, WORDS};
 use comm::Comm;
@@ -393,9 +395,10 @@ impl Domain {
             all.breaks.extend(m.breaks);
         }
         all.balls.sort_unstable_by_key(|b| b.id);
-        // Within a step, one process logs breaks in id order (docs/physics.md §1.6).
+        // One process logs, at each step count, the removals of a deletion made before the
+        // step, then the step's own breaks, each in id order (docs/physics.md §1.6).
         all.breaks
-            .sort_unstable_by_key(|e| (e.step, e.id_a, e.id_b));
+            .sort_unstable_by_key(|e| (e.step, e.mode != BreakMode::Removal, e.id_a, e.id_b));
         let mut full = s.clone();
         full.ghosts = 0;
         full.particles = Particles::default();
@@ -554,13 +557,45 @@ impl Domain {
         }
     }
 
+    /// Deletes the balls with these ids (the same list on every rank, as from a gathered
+    /// production check), as [`Simulation::delete_balls`] does: their intact bonds end in
+    /// the break log as removals. Returns the physical mass removed over all ranks (kg),
+    /// summed exactly. The domain is then redistributed (the local indices have changed).
+    pub fn delete_ids(&mut self, ids: &[u64]) -> Result<f64, DemError> {
+        let s = &self.sim;
+        let (n, total) = (s.owned(), s.particles.len());
+        let mut remove = vec![false; total];
+        for &id in ids {
+            if let Some(k) = self.index.get(id) {
+                remove[k as usize] = true;
+            }
+        }
+        let mut mass = ExactSum::new();
+        for i in (0..n).filter(|&i| remove[i]) {
+            mass.add(s.particles.true_mass[i]);
+        }
+        let mut w = mass.to_words();
+        self.comm.sum_i64(&mut w);
+        let ghosts_gone = remove[n..].iter().filter(|&&r| r).count();
+        // The engine's rebuild inside the deletion counts the ghosts left.
+        self.sim.ghosts -= ghosts_gone;
+        self.sim.delete_balls(&remove)?;
+        self.keep_breaks_of(n);
+        self.redistribute();
+        Ok(ExactSum::from_words(&w).value())
+    }
+
     /// Keeps the new break events of bonds whose lower-id ball this rank owns (the other
     /// rank holding the bond logs it too).
     fn keep_breaks(&mut self) {
+        self.keep_breaks_of(self.sim.owned());
+    }
+
+    /// [`Domain::keep_breaks`] with `n` owned balls in the index map's numbering.
+    fn keep_breaks_of(&mut self, n: usize) {
         if self.sim.breaks.is_empty() {
             return;
         }
-        let n = self.sim.owned();
         for e in self.sim.breaks.drain(..) {
             if (self.index.get(e.id_a.min(e.id_b)).unwrap() as usize) < n {
                 self.breaks.push(e);
