@@ -183,9 +183,7 @@ pub fn comm_costs(comm: &dyn Comm) -> (f64, f64) {
 
 /// The exact sum over the ranks of `x`.
 fn rank_sum(comm: &dyn Comm, x: f64) -> f64 {
-    let mut w = std::iter::once(x).collect::<ExactSum>().to_words();
-    comm.sum_i64(&mut w);
-    ExactSum::from_words(&w).value()
+    crate::domain::comm::sum_exact(comm, &std::iter::once(x).collect::<ExactSum>()).value()
 }
 
 /// [`run_case`] on a [`Domain`] over the ranks of `comm`: every rank passes the same

@@ -7,6 +7,10 @@
 
 use std::sync::{Arc, Barrier, Mutex};
 
+use glam::DVec3;
+
+use crate::exact::ExactSum;
+
 /// The collectives of a domain decomposition.
 pub trait Comm {
     /// This process's rank, `0..size()`.
@@ -32,6 +36,24 @@ pub trait Comm {
     );
     /// Rank `root`'s `bytes` on every rank.
     fn broadcast(&self, root: usize, bytes: &mut Vec<u8>);
+}
+
+/// The sum over the ranks of each rank's exact accumulator, exactly (its words added as
+/// integers, `ExactSum::to_words`).
+pub fn sum_exact(comm: &dyn Comm, x: &ExactSum) -> ExactSum {
+    let mut w = x.to_words();
+    comm.sum_i64(&mut w);
+    ExactSum::from_words(&w)
+}
+
+/// The smallest and largest corner over the ranks of each rank's box `(lo, hi)`.
+pub fn global_box(comm: &dyn Comm, (lo, hi): (DVec3, DVec3)) -> (DVec3, DVec3) {
+    let mut ext = [-lo.x, -lo.y, -lo.z, hi.x, hi.y, hi.z];
+    comm.max_f64(&mut ext);
+    (
+        DVec3::new(-ext[0], -ext[1], -ext[2]),
+        DVec3::new(ext[3], ext[4], ext[5]),
+    )
 }
 
 /// One process holding every ball: each collective is the identity.

@@ -37,7 +37,7 @@ use crate::dem::{
 };
 use crate::dem::{Outputs, Particles, StepReduce};
 use crate::exact::{ExactSum, WORDS};
-use comm::Comm;
+use comm::{global_box, sum_exact, Comm};
 use decompose::{bisect, count_below, owner, Region};
 
 /// Values per ghost in the per-step exchange: position, velocity, spin.
@@ -519,10 +519,9 @@ impl Domain {
 
     /// Volume of the bounding box of every rank's owned balls' centres (m³).
     pub fn bounding_box_volume(&self) -> f64 {
-        let (lo, hi) = bounds(&self.sim.particles.pos[..self.sim.owned()]);
-        let mut ext = [-lo.x, -lo.y, -lo.z, hi.x, hi.y, hi.z];
-        self.comm.max_f64(&mut ext);
-        (ext[3] + ext[0]) * (ext[4] + ext[1]) * (ext[5] + ext[2])
+        let local = bounds(&self.sim.particles.pos[..self.sim.owned()]);
+        let (lo, hi) = global_box(&*self.comm, local);
+        (hi - lo).element_product()
     }
 
     /// Ghosts over all ranks.
@@ -574,15 +573,14 @@ impl Domain {
         for i in (0..n).filter(|&i| remove[i]) {
             mass.add(s.particles.true_mass[i]);
         }
-        let mut w = mass.to_words();
-        self.comm.sum_i64(&mut w);
+        let mass = sum_exact(&*self.comm, &mass).value();
         let ghosts_gone = remove[n..].iter().filter(|&&r| r).count();
         // The engine's rebuild inside the deletion counts the ghosts left.
         self.sim.ghosts -= ghosts_gone;
         self.sim.delete_balls(&remove)?;
         self.keep_breaks_of(n);
         self.redistribute();
-        Ok(ExactSum::from_words(&w).value())
+        Ok(mass)
     }
 
     /// Keeps the new break events of bonds whose lower-id ball this rank owns (the other
@@ -611,13 +609,7 @@ impl Domain {
         let n = s.owned();
         let p = &s.particles;
         let owned_pos = &p.pos[..n];
-        let (mut lo, mut hi) = bounds(owned_pos);
-        let mut ext = [-lo.x, -lo.y, -lo.z, hi.x, hi.y, hi.z];
-        self.comm.max_f64(&mut ext);
-        (lo, hi) = (
-            DVec3::new(-ext[0], -ext[1], -ext[2]),
-            DVec3::new(ext[3], ext[4], ext[5]),
-        );
+        let (lo, hi) = global_box(&*self.comm, bounds(owned_pos));
         let comm = &*self.comm;
         self.regions = bisect(size, lo, hi, &mut |q| {
             let mut c = count_below(owned_pos, q);
