@@ -31,6 +31,7 @@ use std::time::Instant;
 use serde::Deserialize;
 
 use crate::cancel::Cancel;
+use crate::domain::comm::Comm;
 use crate::fsutil::write_atomic;
 use crate::run_folder::RunFolder;
 use crate::scenario::checkpoint;
@@ -211,7 +212,7 @@ pub struct BatchOptions {
 }
 
 /// Where a run of the batch stands.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum Status {
     NotStarted,
     Finished,
@@ -333,29 +334,12 @@ pub fn run_batch(
         || opts.cancel.is_requested(),
         |i| {
             let k = todo[i];
-            let r = &batch.runs[k];
-            let dir = out.join(&r.folder);
             let before = status.lock().expect("not poisoned")[k].clone();
             if before == Status::Finished {
                 return;
             }
-            let ro = RunOptions {
-                quiet: opts.quiet,
-                cancel: opts.cancel.clone(),
-                force: true,
-                ..RunOptions::default()
-            };
-            let t = Instant::now();
-            let result = match before {
-                Status::Interrupted => resume(&dir, &ro),
-                _ => run(&r.scenario, &dir, &ro),
-            };
-            let st = match result {
-                Ok(_) => Status::Finished,
-                Err(RunError::Interrupted { .. }) => Status::Interrupted,
-                Err(e) => Status::Failed(e.to_string()),
-            };
-            walls.lock().expect("not poisoned")[k] = Some(t.elapsed().as_secs_f64());
+            let (st, wall) = run_one(batch, out, opts, k, &before);
+            walls.lock().expect("not poisoned")[k] = Some(wall);
             status.lock().expect("not poisoned")[k] = st;
         },
     )
@@ -372,6 +356,129 @@ pub fn run_batch(
             &walls.into_inner().expect("not poisoned"),
         )?;
     }
+    Ok(status)
+}
+
+/// Runs (or resumes) run `k` of the batch, whose folder stands at `before`; returns its new
+/// status and its wall time (s).
+fn run_one(
+    batch: &Batch,
+    out: &Path,
+    opts: &BatchOptions,
+    k: usize,
+    before: &Status,
+) -> (Status, f64) {
+    let r = &batch.runs[k];
+    let dir = out.join(&r.folder);
+    let ro = RunOptions {
+        quiet: opts.quiet,
+        cancel: opts.cancel.clone(),
+        force: true,
+        ..RunOptions::default()
+    };
+    let t = Instant::now();
+    let result = match before {
+        Status::Interrupted => resume(&dir, &ro),
+        _ => run(&r.scenario, &dir, &ro),
+    };
+    let st = match result {
+        Ok(_) => Status::Finished,
+        Err(RunError::Interrupted { .. }) => Status::Interrupted,
+        Err(e) => Status::Failed(e.to_string()),
+    };
+    (st, t.elapsed().as_secs_f64())
+}
+
+/// What a worker rank asks the serving rank for: its next run, or none (it stops).
+const NEXT: u64 = 0;
+const STOPPING: u64 = 1;
+/// The serving rank's answer when no run is left for the asking rank.
+const NONE_LEFT: u64 = u64::MAX;
+
+/// [`run_batch`] over the ranks of `comm` (`mpirun -np N sanding batch`, docs/batch.md):
+/// rank 0 serves the runs not yet finished, in order, one at a time, to ranks 1 to N − 1
+/// as each asks for its next; each run goes on its rank alone, with that rank's threads
+/// (`opts.jobs` is not used). Results are those of `--jobs 1`. Every rank must see the
+/// batch's folder (one file system). Rank 0 writes `batch.csv` and returns every run's
+/// status; with one rank this is [`run_batch`].
+pub fn run_batch_on(
+    batch: &Batch,
+    out: &Path,
+    opts: &BatchOptions,
+    comm: &dyn Comm,
+) -> Result<Vec<Status>, BatchError> {
+    if comm.size() == 1 {
+        return run_batch(batch, out, opts);
+    }
+    if opts.only.is_some() {
+        return Err(BatchError::Manifest {
+            path: out.display().to_string(),
+            message: "--only runs one run: start it without mpirun".into(),
+        });
+    }
+    let io = |source| BatchError::Io {
+        path: out.display().to_string(),
+        source,
+    };
+    std::fs::create_dir_all(out).map_err(io)?;
+    let mut status: Vec<Status> = batch
+        .runs
+        .iter()
+        .map(|r| folder_status(&out.join(&r.folder)))
+        .collect();
+    let mut mine: Vec<(usize, Status, f64)> = Vec::new();
+    if comm.rank() == 0 {
+        let todo: Vec<usize> = (0..status.len())
+            .filter(|&k| status[k] != Status::Finished)
+            .collect();
+        let (mut next, mut working) = (0, comm.size() - 1);
+        while working > 0 {
+            let (from, ask) = comm.recv_u64();
+            if ask == STOPPING || next == todo.len() || opts.cancel.is_requested() {
+                comm.send_u64(from, NONE_LEFT);
+                working -= 1;
+            } else {
+                comm.send_u64(from, todo[next] as u64);
+                next += 1;
+            }
+        }
+    } else {
+        loop {
+            let ask = if opts.cancel.is_requested() {
+                STOPPING
+            } else {
+                NEXT
+            };
+            comm.send_u64(0, ask);
+            let (_, k) = comm.recv_u64();
+            if k == NONE_LEFT {
+                break;
+            }
+            let k = k as usize;
+            let (st, wall) = run_one(batch, out, opts, k, &status[k]);
+            mine.push((k, st, wall));
+        }
+    }
+    // Every rank's outcomes to rank 0.
+    let mut send = vec![Vec::new(); comm.size()];
+    send[0] = postcard::to_allocvec(&mine).expect("outcomes serialise");
+    let got = comm.all_to_all(&send);
+    let mut walls = vec![None; batch.runs.len()];
+    if comm.rank() != 0 {
+        for (k, st, _) in mine {
+            status[k] = st;
+        }
+        return Ok(status);
+    }
+    for b in &got {
+        let theirs: Vec<(usize, Status, f64)> =
+            postcard::from_bytes(b).expect("outcomes from a rank of this build");
+        for (k, st, wall) in theirs {
+            status[k] = st;
+            walls[k] = Some(wall);
+        }
+    }
+    write_table(batch, out, &status, &walls)?;
     Ok(status)
 }
 

@@ -44,6 +44,19 @@ const STOPPED_EXIT: i32 = 130;
 
 fn main() {
     let cli = Cli::parse();
+    #[cfg(feature = "mpi")]
+    if sanding::domain::mpi::launched_by_mpirun()
+        && !matches!(
+            cli.command,
+            Command::Run(_) | Command::Resume(_) | Command::Batch(_) | Command::Bench(_)
+        )
+    {
+        eprintln!(
+            "error: under mpirun only `run`, `resume`, `batch` and `bench` share their work \
+             between ranks; run this command without mpirun"
+        );
+        std::process::exit(1);
+    }
     let result = match cli.command {
         Command::Run(a) => cli::run::run(a),
         Command::Batch(a) => cli::batch::run(a),
@@ -60,13 +73,7 @@ fn main() {
     if let Err(e) = result {
         eprintln!("error: {}", chain(&e));
         // A run stopped on request with its state saved is not a failure of the input.
-        let stopped = e.chain().any(|c| {
-            matches!(
-                c.downcast_ref::<sanding::scenario::run::RunError>(),
-                Some(sanding::scenario::run::RunError::Interrupted { .. })
-            )
-        });
-        std::process::exit(if stopped { STOPPED_EXIT } else { 1 });
+        std::process::exit(if cli::is_stop(&e) { STOPPED_EXIT } else { 1 });
     }
 }
 

@@ -560,7 +560,7 @@ fn wall_force_is_the_sum_over_many_pressed_balls() {
 /// The movement watch: after each step, the balls it flags are exactly those whose centre
 /// lies farther than their distance from their origin (computed here from the positions),
 /// on the fused and on the split motion pass; re-watching a ball clears it; deleting a ball
-/// disarms the watch.
+/// keeps the others' watch.
 #[test]
 fn movement_watch_flags_exactly_the_balls_beyond_their_distance() {
     let m = mat();
@@ -603,12 +603,30 @@ fn movement_watch_flags_exactly_the_balls_beyond_their_distance() {
             }
         }
         assert!(seen > 1000, "the test flags balls: {seen}");
+        // A deletion carries every other ball's origin and distance along.
         let mut remove = vec![false; n];
         remove[7] = true;
         sim.delete_balls(&remove).unwrap();
-        assert!(!sim.watch_armed(), "a deletion disarms the watch");
-        flagged.clear();
-        sim.moved_into(&mut flagged);
-        assert!(flagged.is_empty());
+        assert!(sim.watch_armed(), "a deletion keeps the watch");
+        origin.remove(7);
+        let mut limit = limit;
+        limit.remove(7);
+        for step in 0..5 {
+            sim.step().unwrap();
+            flagged.clear();
+            sim.moved_into(&mut flagged);
+            let want: Vec<u32> = (0..n - 1)
+                .filter(|&i| {
+                    let d2 = (sim.particles.pos()[i] - origin[i]).length_squared();
+                    d2 > limit[i] * limit[i]
+                })
+                .map(|i| i as u32)
+                .collect();
+            assert!(!want.is_empty());
+            assert_eq!(
+                flagged, want,
+                "after the deletion, step {step}, split {split}"
+            );
+        }
     }
 }

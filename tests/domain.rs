@@ -6,8 +6,11 @@ use std::rc::Rc;
 
 use sanding::bench::{prepare, BenchModel};
 use sanding::dem::{BondMaterial, Servo, Simulation};
-use sanding::domain::comm::{Comm, ThreadComm};
+use sanding::domain::comm::Comm;
 use sanding::domain::Domain;
+
+#[path = "support/thread_ranks.rs"]
+mod thread_ranks;
 
 /// A small bonded packing in a box whose six walls are under servo control.
 fn specimen(bonded: bool) -> Simulation {
@@ -31,21 +34,11 @@ fn on_ranks<T: Send + 'static>(
     ranks: usize,
     f: impl Fn(Rc<dyn Comm>) -> Option<T> + Send + Sync + Clone + 'static,
 ) -> T {
-    let handles: Vec<_> = ThreadComm::group(ranks)
+    thread_ranks::each_rank(ranks, f)
         .into_iter()
-        .map(|c| {
-            let f = f.clone();
-            std::thread::spawn(move || f(Rc::new(c)))
-        })
-        .collect();
-    let mut out = None;
-    for (r, h) in handles.into_iter().enumerate() {
-        let got = h.join().expect("a rank panicked");
-        if r == 0 {
-            out = got;
-        }
-    }
-    out.expect("rank 0 returns the result")
+        .next()
+        .flatten()
+        .expect("rank 0 returns the result")
 }
 
 const STEPS: u64 = 300;

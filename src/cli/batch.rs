@@ -3,7 +3,7 @@ use std::path::PathBuf;
 
 use anyhow::bail;
 use clap::Args;
-use sanding::batch::{run_batch, write_status, Batch, BatchOptions, Status};
+use sanding::batch::{write_status, Batch, BatchOptions, Status};
 
 /// Run a batch: a base scenario (a preset or a file), a table of overrides (rows, or the
 /// product of value lists, keys by their TOML path) and seeds, each run into OUT/run-KKK/.
@@ -95,7 +95,10 @@ pub fn run(a: BatchArgs) -> anyhow::Result<()> {
             cancel: super::stop_token(),
             quiet: a.quiet,
         };
-        run_batch(&batch, &out, &opts)?
+        // Under mpirun, rank 0 serves the runs to the other ranks (docs/batch.md).
+        super::on_ranks(a.threads, |comm| {
+            Ok(sanding::batch::run_batch_on(&batch, &out, &opts, &*comm)?)
+        })?
     };
     let count = |f: fn(&Status) -> bool| status.iter().filter(|s| f(s)).count();
     let done = count(|s| *s == Status::Finished);

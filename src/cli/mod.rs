@@ -6,6 +6,61 @@ pub mod lab;
 pub mod reproduce;
 pub mod run;
 
+use std::rc::Rc;
+
+use sanding::domain::comm::{Alone, Comm};
+
+/// Whether an error is a run stopped on request with its state saved (exit status 130).
+pub fn is_stop(e: &anyhow::Error) -> bool {
+    e.chain().any(|c| {
+        matches!(
+            c.downcast_ref::<sanding::scenario::run::RunError>(),
+            Some(sanding::scenario::run::RunError::Interrupted { .. })
+        )
+    })
+}
+
+/// Runs `f` on this process's MPI rank when mpirun (or mpiexec, srun) started it, in a
+/// build with `--features mpi` (docs/mpi.md), each rank with `threads` workers or its share
+/// of the node's cores; otherwise in one process with `threads` workers (default: all
+/// cores). Rank 0 returns `f`'s result; the other ranks exit here, quietly, with the status
+/// rank 0 will have (0, 130 for a stop, 1 for an error).
+pub(crate) fn on_ranks<T: Send>(
+    threads: Option<usize>,
+    f: impl FnOnce(Rc<dyn Comm>) -> anyhow::Result<T> + Send,
+) -> anyhow::Result<T> {
+    #[cfg(feature = "mpi")]
+    if sanding::domain::mpi::launched_by_mpirun() {
+        if threads == Some(0) {
+            anyhow::bail!("--threads must be at least 1");
+        }
+        let n = threads.unwrap_or(
+            (std::thread::available_parallelism().map_or(1, |n| n.get())
+                / sanding::domain::mpi::local_ranks())
+            .max(1),
+        );
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(n).build()?;
+        // MPI is initialised and called on the one worker that runs this closure
+        // (MPI_THREAD_FUNNELED), and finalised there when the communicator goes.
+        let (rank, result) = pool.install(|| match sanding::domain::mpi::MpiComm::init() {
+            Ok(c) => {
+                let comm: Rc<dyn Comm> = Rc::new(c);
+                (comm.rank(), f(comm))
+            }
+            Err(e) => (0, Err(anyhow::Error::msg(e))),
+        });
+        if rank != 0 {
+            std::process::exit(match &result {
+                Ok(_) => 0,
+                Err(e) if is_stop(e) => crate::STOPPED_EXIT,
+                Err(_) => 1,
+            });
+        }
+        return result;
+    }
+    run::pool(threads)?.install(|| f(Rc::new(Alone)))
+}
+
 /// The stop token of this process's run: the first Ctrl-C, SIGTERM or SIGHUP (what batch
 /// schedulers, `timeout` and a closed terminal send) asks the run to checkpoint at the end of
 /// the current flow iteration; a signal while the run cannot checkpoint (specimen

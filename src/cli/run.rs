@@ -188,7 +188,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
         reorder_every: a.reorder_every,
         ..RunOptions::default()
     };
-    let s = pool(a.threads)?.install(|| run::run(&scn, &out, &opts))?;
+    let s = super::on_ranks(a.threads, |comm| Ok(run::run_on(&scn, &out, &opts, &comm)?))?;
     report(&s);
     Ok(())
 }
@@ -207,7 +207,7 @@ pub fn resume(a: ResumeArgs) -> anyhow::Result<()> {
         reorder_every: a.reorder_every,
         ..RunOptions::default()
     };
-    let s = pool(a.threads)?.install(|| run::resume(&a.dir, &opts))?;
+    let s = super::on_ranks(a.threads, |comm| Ok(run::resume_on(&a.dir, &opts, &comm)?))?;
     report(&s);
     Ok(())
 }

@@ -9,12 +9,15 @@ mod production;
 
 pub use production::{ProducedGrain, ProductionRule};
 
+use std::rc::Rc;
 use std::time::Instant;
 
 use glam::{DVec2, DVec3};
 use serde::{Deserialize, Serialize};
 
-use crate::dem::{moved_beyond, DemError};
+use crate::dem::{BrokenCounts, ContactSample, DemError, Simulation, WallContactSample};
+use crate::domain::comm::Comm;
+use crate::domain::Domain;
 use crate::exact::ExactSum;
 use crate::flow::{
     BlockFlowState, BlockLoss, BlockRates, DarcySolver, FlowError, FlowParams, Grid,
@@ -22,7 +25,7 @@ use crate::flow::{
 };
 use crate::measure::{
     sphere_radius_for_block, BlockPorosity, CountAndStrainRate, FlowDomain, MeasureOptions,
-    MeasureSet, MeasureSphere, ParticleView, SphereLists, SphereSizing,
+    MeasureSet, MeasureSphere, ParticleView, SphereLists, SphereMeasurement, SphereSizing,
 };
 use crate::specimen::{Lateral, Specimen};
 
@@ -194,16 +197,40 @@ pub struct CouplingState {
     /// Initial position of every ball, by id, for the produced grains' origin.
     pub origin: Vec<[f64; 3]>,
     pub records: Vec<IterationRecord>,
-    /// Ids of the balls and the positions at which their seepage force was last evaluated.
-    pub seep_ids: Vec<u64>,
-    pub seep_ref: Vec<[f64; 3]>,
     pub last_flow_rate: f64,
     pub finished: bool,
 }
 
+/// Where a coupled model's DEM state lives.
+enum Engine {
+    /// In this process: `spec.sim` is the whole state.
+    Whole,
+    /// Split between ranks ([`Coupled::split`]): the domain holds this rank's part, and
+    /// `spec.sim` is the whole state gathered on rank 0 after each call (stale on the
+    /// other ranks), with the last step's force samples beside it.
+    Split {
+        domain: Box<Domain>,
+        samples: (Vec<ContactSample>, Vec<WallContactSample>),
+    },
+}
+
+/// A grain leaving through the hole: what the production check records of it.
+#[derive(Clone, Copy, Debug, Serialize, Deserialize)]
+struct Leaving {
+    id: u64,
+    /// Index in this rank's balls (meaningful on its own rank only).
+    index: u32,
+    pos: DVec3,
+    radius: f64,
+    mass: f64,
+}
+
 /// A coupled DEM–flow model.
 pub struct Coupled {
+    /// The specimen. When the model is split between ranks, its DEM state is the whole
+    /// state as gathered on rank 0 after each iteration, for outputs and checkpoints.
     pub spec: Specimen,
+    engine: Engine,
     pub grid: Grid,
     pub field: PressureField,
     pub state: CouplingState,
@@ -216,10 +243,8 @@ pub struct Coupled {
     /// cache: rebuilt on restore, results unchanged).
     sphere_lists: SphereLists,
     samples: Vec<CountAndStrainRate>,
-    /// The balls the DEM's movement watch flagged at the last step, and the distances it
-    /// watches (reused buffers).
+    /// The balls the DEM's movement watch flagged at the last step (a reused buffer).
     seep_moved: Vec<u32>,
-    seep_limits: Vec<f64>,
 }
 
 /// Seconds spent in each stage of the coupling iterations (docs/physics.md §6.8), besides the DEM
@@ -340,14 +365,13 @@ impl Coupled {
             preflow: PreflowCounts::default(),
             origin,
             records: Vec::new(),
-            seep_ids: Vec::new(),
-            seep_ref: Vec::new(),
             last_flow_rate: 0.0,
             finished: false,
             params,
         };
         let mut c = Coupled {
             spec,
+            engine: Engine::Whole,
             grid,
             field,
             state,
@@ -356,7 +380,6 @@ impl Coupled {
             sphere_lists: SphereLists::for_set(&spheres),
             samples: Vec::new(),
             seep_moved: Vec::new(),
-            seep_limits: Vec::new(),
             spheres,
         };
         c.apply_load_step();
@@ -382,6 +405,7 @@ impl Coupled {
         spec.sim.times = Default::default();
         Ok(Coupled {
             spec,
+            engine: Engine::Whole,
             grid,
             field,
             state,
@@ -390,7 +414,6 @@ impl Coupled {
             sphere_lists: SphereLists::for_set(&spheres),
             samples: Vec::new(),
             seep_moved: Vec::new(),
-            seep_limits: Vec::new(),
             spheres,
         })
     }
@@ -410,22 +433,113 @@ impl Coupled {
         self.spheres.spheres()
     }
 
-    fn view(&self) -> ParticleView<'_> {
-        let p = &self.spec.sim.particles;
-        ParticleView::of(p)
+    /// Splits the DEM state between the ranks of `comm` (docs/physics.md §1.7): from here
+    /// on every method is collective, and results are bitwise those of one process. Call
+    /// it on every rank, on the same model, before the first step.
+    pub fn split(&mut self, comm: Rc<dyn Comm>) -> Result<(), CouplingError> {
+        let domain = Domain::distribute(self.spec.sim.clone(), comm)?;
+        self.engine = Engine::Split {
+            domain: Box::new(domain),
+            samples: Default::default(),
+        };
+        self.gather();
+        Ok(())
     }
 
-    /// Balls in each block's measurement sphere now.
+    /// This rank's rank and the number of ranks (0 and 1 unless split).
+    pub fn rank(&self) -> (usize, usize) {
+        match &self.engine {
+            Engine::Whole => (0, 1),
+            Engine::Split { domain, .. } => (domain.rank(), domain.size()),
+        }
+    }
+
+    /// The DEM state this process steps: the whole one, or this rank's part.
+    fn sim(&self) -> &Simulation {
+        match &self.engine {
+            Engine::Whole => &self.spec.sim,
+            Engine::Split { domain, .. } => domain.local(),
+        }
+    }
+
+    fn sim_mut(&mut self) -> &mut Simulation {
+        sim_mut(&mut self.engine, &mut self.spec)
+    }
+
+    /// This process's own balls (no ghosts).
+    fn own_view(&self) -> ParticleView<'_> {
+        let sim = self.sim();
+        ParticleView::first(&sim.particles, sim.owned())
+    }
+
+    fn dem_run(&mut self, n: u64) -> Result<(), DemError> {
+        match &mut self.engine {
+            Engine::Whole => self.spec.sim.run(n),
+            Engine::Split { domain, .. } => domain.run(n),
+        }
+    }
+
+    /// Bonds broken so far (over every rank).
+    fn broken(&self) -> BrokenCounts {
+        match &self.engine {
+            Engine::Whole => self.spec.sim.broken(),
+            Engine::Split { domain, .. } => domain.broken(),
+        }
+    }
+
+    /// The whole state into `spec.sim` on rank 0, when split.
+    fn gather(&mut self) {
+        if let Engine::Split { domain, samples } = &mut self.engine {
+            if let Some((sim, c, w)) = domain.gather_with_samples() {
+                self.spec.sim = sim;
+                *samples = (c, w);
+            }
+        }
+    }
+
+    /// The last step's force samples of the whole state, numbered as `spec.sim`'s balls
+    /// ([`Simulation::contact_samples`], [`Simulation::wall_contact_samples`]).
+    pub fn force_samples(&self) -> (Vec<ContactSample>, Vec<WallContactSample>) {
+        match &self.engine {
+            Engine::Whole => (
+                self.spec.sim.contact_samples(),
+                self.spec.sim.wall_contact_samples(),
+            ),
+            Engine::Split { samples, .. } => samples.clone(),
+        }
+    }
+
+    /// Count and strain rate of every block sphere now, over every rank's balls.
+    fn sample_spheres(&self) -> Vec<CountAndStrainRate> {
+        match &self.engine {
+            Engine::Whole => self.spheres.count_and_strain_rate(&self.own_view()),
+            Engine::Split { domain, .. } => self
+                .spheres
+                .count_and_strain_rate_ranks(&self.own_view(), &**domain.comm()),
+        }
+    }
+
+    /// Count, porosity and strain rate of every block sphere now, over every rank's balls.
+    fn measure_spheres(&self) -> Vec<SphereMeasurement> {
+        match &self.engine {
+            Engine::Whole => self.spheres.evaluate(&self.own_view(), &[], &[]),
+            Engine::Split { domain, .. } => self
+                .spheres
+                .evaluate_ranks(&self.own_view(), &**domain.comm()),
+        }
+    }
+
+    /// Balls in each block's measurement sphere now, from `spec.sim` (on rank 0 when split).
     pub fn sphere_counts(&self) -> Vec<u32> {
-        self.counts()
-    }
-
-    fn counts(&self) -> Vec<u32> {
         self.spheres
-            .count_and_strain_rate(&self.view())
+            .count_and_strain_rate(&ParticleView::of(&self.spec.sim.particles))
             .iter()
             .map(|c| c.count)
             .collect()
+    }
+
+    fn counts(&self) -> Vec<u32> {
+        self.sample_spheres().iter().map(|c| c.count).collect()
     }
 
     /// Sets the servo targets and P0 of the current load step.
@@ -434,7 +548,7 @@ impl Coupled {
         let lateral = self.spec.shape.lateral();
         for (k, &sigma) in s.sigma.iter().enumerate() {
             for &i in lateral.loaded_by(k) {
-                if let Some(servo) = &mut self.spec.sim.walls[i].servo {
+                if let Some(servo) = &mut self.sim_mut().walls[i].servo {
                     servo.target = sigma;
                 }
             }
@@ -455,81 +569,107 @@ impl Coupled {
         let mut done = 0;
         while done < steps {
             let n = every.min(steps - done);
-            self.spec.sim.run(n)?;
+            self.dem_run(n)?;
             done += n;
             let (m, c) = self.produce()?;
             self.state.preflow.produced_mass += m;
             self.state.preflow.produced_count += c;
         }
         self.state.produced_mass = 0.0;
+        self.gather();
         Ok(())
     }
 
     /// Removes the produced balls (docs/physics.md §6.7); returns their mass and count.
+    /// Split between ranks, each rank checks its own balls and every rank learns the list.
     fn produce(&mut self) -> Result<(f64, u64), CouplingError> {
         let hole = self.grid.params().r_inner;
-        let sim = &mut self.spec.sim;
         let axis = self.spec.axis;
         let rho = |x: DVec3| (DVec2::new(x.x, x.y) - axis).length();
+        let rule = self.state.params.production_rule;
+        let sim = self.sim();
+        let (p, n) = (&sim.particles, sim.owned());
+        let mut gone = Vec::new();
         // No ball can be produced outside the hole radius: most checks end here, before
         // the bonds are counted.
-        if !sim.particles.pos.iter().any(|&x| rho(x) < hole) {
-            return Ok((0.0, 0));
-        }
-        let bonded = sim.bond_counts();
-        let p = &sim.particles;
-        let rule = self.state.params.production_rule;
-        let mut remove = vec![false; p.len()];
-        let mut any = false;
-        for i in 0..p.len() {
-            if rule.produced(rho(p.pos[i]), p.radius[i], hole, bonded[i] > 0) {
-                remove[i] = true;
-                any = true;
+        if p.pos[..n].iter().any(|&x| rho(x) < hole) {
+            let bonded = sim.bond_counts();
+            for (i, &bonds) in bonded.iter().enumerate().take(n) {
+                if rule.produced(rho(p.pos[i]), p.radius[i], hole, bonds > 0) {
+                    gone.push(Leaving {
+                        id: p.id[i],
+                        index: i as u32,
+                        pos: p.pos[i],
+                        radius: p.radius[i],
+                        mass: p.true_mass[i],
+                    });
+                }
             }
         }
-        if !any {
+        if let Engine::Split { domain, .. } = &self.engine {
+            let comm = domain.comm();
+            let bytes = postcard::to_allocvec(&gone).expect("serialising cannot fail");
+            gone = comm
+                .all_to_all(&vec![bytes; comm.size()])
+                .iter()
+                .flat_map(|b| {
+                    postcard::from_bytes::<Vec<Leaving>>(b).expect("a list of this build")
+                })
+                .collect();
+        }
+        if gone.is_empty() {
             return Ok((0.0, 0));
         }
-        let (mut mass, mut count) = (ExactSum::new(), 0);
-        let listed = self.state.produced.len();
+        // In id order, so that produced.csv does not depend on the balls' memory order.
+        gone.sort_unstable_by_key(|g| g.id);
         // Only the produced-grains onset rule reads these counts.
         let onset = self.state.params.permeability.onset;
         if self.state.flow_on && onset == SandingOnset::ProducedGrains {
             self.state
                 .produced_ref
                 .resize(self.spheres.spheres().len(), 0);
-            for i in (0..p.len()).filter(|&i| remove[i]) {
+            for g in &gone {
                 for (b, s) in self.spheres.spheres().iter().enumerate() {
                     // Inside as the counts have it: the centre strictly within the sphere.
-                    if (p.pos[i] - s.centre).length_squared() < s.radius * s.radius {
+                    if (g.pos - s.centre).length_squared() < s.radius * s.radius {
                         self.state.produced_ref[b] += 1;
                     }
                 }
             }
         }
-        for i in (0..p.len()).filter(|&i| remove[i]) {
-            let id = p.id[i];
+        let mut mass = ExactSum::new();
+        let time = self.sim().time();
+        for g in &gone {
             let origin = self
                 .state
                 .origin
-                .get(id as usize)
+                .get(g.id as usize)
                 .copied()
                 .unwrap_or([f64::NAN; 3]);
             self.state.produced.push(ProducedGrain {
-                time: sim.time(),
-                id,
-                radius: p.radius[i],
-                mass: p.true_mass[i],
+                time,
+                id: g.id,
+                radius: g.radius,
+                mass: g.mass,
                 origin,
                 preflow: !self.state.flow_on,
             });
-            mass.add(p.true_mass[i]);
-            count += 1;
+            mass.add(g.mass);
         }
-        // In id order, so that produced.csv does not depend on the balls' memory order.
-        self.state.produced[listed..].sort_unstable_by_key(|g| g.id);
-        sim.delete_balls(&remove)?;
-        Ok((mass.value(), count))
+        match &mut self.engine {
+            Engine::Whole => {
+                let mut remove = vec![false; self.spec.sim.particles.len()];
+                for g in &gone {
+                    remove[g.index as usize] = true;
+                }
+                self.spec.sim.delete_balls(&remove)?;
+            }
+            Engine::Split { domain, .. } => {
+                let ids: Vec<u64> = gone.iter().map(|g| g.id).collect();
+                domain.delete_ids(&ids)?;
+            }
+        }
+        Ok((mass.value(), gone.len() as u64))
     }
 
     /// One coupling iteration (docs/physics.md §6.8): update k and φ from the blocks' spheres (after
@@ -560,8 +700,10 @@ impl Coupled {
         }
         lap(&mut self.times.update_blocks);
         // Time step recomputed each iteration and held constant within it (docs/physics.md §3).
-        self.spec.sim.update_timestep();
-        let dt = self.spec.sim.dt();
+        let dt = match &mut self.engine {
+            Engine::Whole => self.spec.sim.update_timestep(),
+            Engine::Split { domain, .. } => domain.update_timestep(),
+        };
         let n = prm.dem_steps_per_iteration;
         let dt_f = n as f64 * dt;
 
@@ -597,15 +739,17 @@ impl Coupled {
                 self.apply_seepage(k == 1)?;
                 lap(&mut self.times.seepage);
             }
-            self.spec.sim.step()?;
+            self.dem_run(1)?;
             lap(&mut self.times.dem);
             if k % prm.strain_interval == 0 {
-                let view = ParticleView::of(&self.spec.sim.particles);
-                self.spheres.count_and_strain_rate_listed(
-                    &view,
-                    &mut self.sphere_lists,
-                    &mut self.samples,
-                );
+                match &self.engine {
+                    Engine::Whole => self.spheres.count_and_strain_rate_listed(
+                        &ParticleView::of(&self.spec.sim.particles),
+                        &mut self.sphere_lists,
+                        &mut self.samples,
+                    ),
+                    Engine::Split { .. } => self.samples = self.sample_spheres(),
+                }
                 for (b, c) in self.samples.iter().enumerate() {
                     if let Some(r) = c.volumetric_strain_rate() {
                         eps[b] += r * prm.strain_interval as f64 * dt;
@@ -631,7 +775,8 @@ impl Coupled {
         }
 
         // Record.
-        let sim = &self.spec.sim;
+        let broken = self.broken();
+        let sim = self.sim();
         let produced_count = self.state.produced.iter().filter(|g| !g.preflow).count() as u64;
         let dmass = self.state.produced_mass - mass0;
         let rec = IterationRecord {
@@ -643,9 +788,9 @@ impl Coupled {
             produced_count,
             sanding_rate_g_s: dmass * 1e3 / dt_f,
             flow_rate_cm3_s: q.inner / crate::units::CM3_PER_S,
-            bonds_broken_tension: sim.broken().tension - self.state.preflow.bonds_tension,
-            bonds_broken_shear: sim.broken().shear - self.state.preflow.bonds_shear,
-            sigma_mpa: wall_stresses(&self.spec),
+            bonds_broken_tension: broken.tension - self.state.preflow.bonds_tension,
+            bonds_broken_shear: broken.shear - self.state.preflow.bonds_shear,
+            sigma_mpa: wall_stresses(&self.spec.shape, sim.walls()),
             p0_mpa: self.field.p_outer / crate::units::MPA,
             mean_porosity: self.grid.porosity.iter().sum::<f64>() / nb as f64,
             mean_permeability_darcy: self.grid.permeability.iter().sum::<f64>()
@@ -665,13 +810,14 @@ impl Coupled {
             self.state.steady_count = 0;
         }
         let step = self.state.schedule[self.state.load_step];
-        let elapsed = self.spec.sim.time() - self.state.load_step_start;
+        let now = self.sim().time();
+        let elapsed = now - self.state.load_step_start;
         let steady = self.state.steady_count >= prm.steady.iterations
             && self.state.load_step_iterations >= step.min_iterations;
         if steady || elapsed >= step.max_time - 0.5 * dt_f {
             if self.state.load_step + 1 < self.state.schedule.len() {
                 self.state.load_step += 1;
-                self.state.load_step_start = self.spec.sim.time();
+                self.state.load_step_start = now;
                 self.state.load_step_iterations = 0;
                 self.state.steady_count = 0;
                 self.apply_load_step();
@@ -679,15 +825,16 @@ impl Coupled {
                 self.state.finished = true;
             }
         }
+        self.gather();
         Ok(self.state.records.last().unwrap())
     }
 
     /// The permeability and porosity update of every block (docs/physics.md §6.6) and the block part
     /// of the steady-state test.
     fn update_blocks(&mut self) -> Result<(), CouplingError> {
-        let prm = &self.state.params;
         let now = self.counts();
-        let full = self.spheres.evaluate(&self.view(), &[], &[]);
+        let full = self.measure_spheres();
+        let prm = &self.state.params;
         let mut changes = Vec::with_capacity(now.len());
         for b in 0..now.len() {
             let phi1 = full[b].porosity.clamp(0.0, 1.0);
@@ -724,18 +871,15 @@ impl Coupled {
 
     /// Each block's porosity as its sphere measures it now (with the scenario's
     /// [`BlockPorosity`] rule), in [`Grid::block_index`] order: what the flow starts from.
+    /// Collective when split.
     pub fn measured_block_porosity(&self) -> Vec<f64> {
-        self.spheres
-            .evaluate(&self.view(), &[], &[])
-            .iter()
-            .map(|m| m.porosity)
-            .collect()
+        self.measure_spheres().iter().map(|m| m.porosity).collect()
     }
 
     /// Switches the flow on: reference block states (k0, φ0, ε_v = 0) are taken now
     /// (docs/physics.md §6.6), and the pre-flow bond counts are kept apart.
     fn start_flow(&mut self) -> Result<(), CouplingError> {
-        let full = self.spheres.evaluate(&self.view(), &[], &[]);
+        let full = self.measure_spheres();
         let k0 = self.state.params.flow.permeability;
         let mut blocks = Vec::with_capacity(full.len());
         for (b, m) in full.iter().enumerate() {
@@ -756,84 +900,51 @@ impl Coupled {
         self.state.n_ref = self.counts();
         self.state.produced_ref = vec![0; self.state.n_ref.len()];
         self.state.flow_on = true;
-        self.state.flow_start_time = self.spec.sim.time();
-        self.state.load_step_start = self.spec.sim.time();
-        self.state.preflow.bonds_tension = self.spec.sim.broken().tension;
-        self.state.preflow.bonds_shear = self.spec.sim.broken().shear;
+        let (now, broken) = (self.sim().time(), self.broken());
+        self.state.flow_start_time = now;
+        self.state.load_step_start = now;
+        self.state.preflow.bonds_tension = broken.tension;
+        self.state.preflow.bonds_shear = broken.shear;
         Ok(())
     }
 
-    /// Seepage forces (Eq. 8–12, sign corrected) into the balls' body forces, at the
+    /// Seepage forces (Eq. 8–12, sign corrected) into the own balls' body forces, at the
     /// balls' current positions; with `all = false` only for balls that moved more than
-    /// `seepage_tolerance` × radius since their last evaluation.
+    /// `seepage_tolerance` × radius since their last evaluation (the DEM's movement watch,
+    /// armed at the full evaluation, flags them).
     fn apply_seepage(&mut self, all: bool) -> Result<(), CouplingError> {
-        use rayon::prelude::*;
         let tol = self.state.params.seepage_tolerance;
         let scale = self.state.params.seepage_scale;
-        // Between full checks the motion pass flags the balls that moved too far (the DEM's
-        // movement watch, armed below with the same origins and distances): the same balls
-        // this check would find, without a pass over all of them.
-        if tol > 0.0 && !all && self.spec.sim.watch_armed() {
+        let (grid, field) = (&self.grid, &self.field);
+        let sim = sim_mut(&mut self.engine, &mut self.spec);
+        let n = sim.owned();
+        if tol > 0.0 && !all && sim.watch_armed() {
             self.seep_moved.clear();
-            self.spec.sim.moved_into(&mut self.seep_moved);
-            for &i in &self.seep_moved {
+            sim.moved_into(&mut self.seep_moved);
+            for &i in self.seep_moved.iter().filter(|&&i| (i as usize) < n) {
                 let i = i as usize;
-                let p = &mut self.spec.sim.particles;
+                let p = &mut sim.particles;
                 let (x, r) = (p.pos[i], p.radius[i]);
-                p.body_force[i] = crate::flow::seepage_force(&self.grid, &self.field, x, r, scale);
-                self.state.seep_ref[i] = x.to_array();
-                self.spec.sim.rewatch(i, x);
+                p.body_force[i] = crate::flow::seepage_force(grid, field, x, r, scale);
+                sim.rewatch(i, x);
             }
             return Ok(());
         }
-        let p = &mut self.spec.sim.particles;
-        if tol <= 0.0 {
-            crate::flow::seepage_forces(
-                &self.grid,
-                &self.field,
-                &p.pos,
-                &p.radius,
-                scale,
-                &mut p.body_force,
-            )?;
-            return Ok(());
+        let p = &mut sim.particles;
+        crate::flow::seepage_forces(
+            grid,
+            field,
+            &p.pos[..n],
+            &p.radius[..n],
+            scale,
+            &mut p.body_force[..n],
+        )?;
+        if tol > 0.0 {
+            // The watch's squared distances, from the same products the check above uses.
+            let p = &sim.particles;
+            let limit2 = p.radius.iter().map(|&r| (tol * r) * (tol * r));
+            sim.watch.arm(p.len(), p.pos.iter().copied(), limit2);
         }
-        // Keep the reference positions aligned with the balls (deletions shift indices).
-        if self.state.seep_ids != p.id {
-            let old: std::collections::HashMap<u64, [f64; 3]> = self
-                .state
-                .seep_ids
-                .iter()
-                .copied()
-                .zip(self.state.seep_ref.iter().copied())
-                .collect();
-            self.state.seep_ref =
-                p.id.iter()
-                    .map(|id| old.get(id).copied().unwrap_or([f64::NAN; 3]))
-                    .collect();
-            self.state.seep_ids.clone_from(&p.id);
-        }
-        let (grid, field) = (&self.grid, &self.field);
-        p.pos
-            .par_iter()
-            .zip(p.radius.par_iter())
-            .zip(p.body_force.par_iter_mut())
-            .zip(self.state.seep_ref.par_iter_mut())
-            .with_min_len(1024)
-            .for_each(|(((x, &r), f), x0)| {
-                // The watch's own test, so that full and watched checks agree.
-                if all || moved_beyond(*x, DVec3::from_array(*x0), (tol * r) * (tol * r)) {
-                    *f = crate::flow::seepage_force(grid, field, *x, r, scale);
-                    *x0 = x.to_array();
-                }
-            });
-        self.seep_limits.clear();
-        let radii = &self.spec.sim.particles.radius;
-        self.seep_limits.extend(radii.iter().map(|&r| tol * r));
-        self.spec.sim.watch_moves(
-            self.state.seep_ref.iter().map(|&x| DVec3::from_array(x)),
-            self.seep_limits.iter().copied(),
-        );
         Ok(())
     }
 
@@ -890,12 +1001,19 @@ fn platen_heights(spec: &Specimen) -> (f64, f64) {
     (z(bottom), z(top))
 }
 
+/// The DEM state a process steps: the whole one, or this rank's part.
+fn sim_mut<'a>(engine: &'a mut Engine, spec: &'a mut Specimen) -> &'a mut Simulation {
+    match engine {
+        Engine::Whole => &mut spec.sim,
+        Engine::Split { domain, .. } => domain.local_mut(),
+    }
+}
+
 /// Measured wall stresses (MPa): box σx, σy, σz (means of opposite walls); cylinder σr, σz.
-pub fn wall_stresses(spec: &Specimen) -> [f64; 3] {
-    let w = &spec.sim.walls;
+pub fn wall_stresses(shape: &crate::specimen::Shape, w: &[crate::dem::Wall]) -> [f64; 3] {
     let m = |[a, b]: [usize; 2]| 0.5 * (w[a].stress + w[b].stress) / 1e6;
-    let platens = m(spec.shape.platens());
-    match spec.shape.lateral() {
+    let platens = m(shape.platens());
+    match shape.lateral() {
         Lateral::Box { x, y } => [m(x), m(y), platens],
         Lateral::Cylinder { side } => [w[side].stress / 1e6, platens, 0.0],
     }

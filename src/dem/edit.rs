@@ -185,7 +185,7 @@ impl Simulation {
         }
         let keep: Vec<bool> = remove.iter().map(|&r| !r).collect();
         self.particles.retain(&keep);
-        self.watch.disarm();
+        self.watch.retain(&keep);
         self.scratch.bond_inc_dirty = true;
         self.rebuild(Outputs::Zero);
         Ok(mass.value())

@@ -156,21 +156,31 @@ impl Simulation {
 
     /// Ball–wall contacts with their force from the last step.
     pub fn wall_contact_samples(&self) -> Vec<WallContactSample> {
+        self.wall_contact_samples_by_wall()
+            .map(|(_, s)| s)
+            .collect()
+    }
+
+    /// [`Simulation::wall_contact_samples`] with each one's wall index, wall by wall.
+    pub(crate) fn wall_contact_samples_by_wall(
+        &self,
+    ) -> impl Iterator<Item = (usize, WallContactSample)> + '_ {
         let p = &self.particles;
-        let mut out = Vec::new();
-        for w in &self.walls {
-            for (&i, &f) in w.candidates.iter().zip(&w.cand_force) {
-                if f > 0.0 {
+        self.walls.iter().enumerate().flat_map(move |(k, w)| {
+            w.candidates
+                .iter()
+                .zip(&w.cand_force)
+                .filter(|(_, &f)| f > 0.0)
+                .map(move |(&i, &f)| {
                     let (gap, dir) = w.gap(p.pos[i as usize], p.radius[i as usize]);
-                    out.push(WallContactSample {
+                    let s = WallContactSample {
                         ball: i,
                         point: p.pos[i as usize] - dir * (p.radius[i as usize] + 0.5 * gap),
                         force_on_ball: dir * f,
-                    });
-                }
-            }
-        }
-        out
+                    };
+                    (k, s)
+                })
+        })
     }
 
     /// Number of intact bonds of each ball.

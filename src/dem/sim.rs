@@ -130,8 +130,9 @@ impl Simulation {
     /// Watches every ball from `origin[i]`: from the next step on, each step flags the
     /// balls whose centre lies farther than `limit[i]` from their origin (strictly, by
     /// `(x − o)² > limit²`, and any ball whose distance is not a number), at no extra pass
-    /// over the balls (`src/dem/watch.rs`). Adding, deleting or re-sorting balls disarms
-    /// the watch ([`Simulation::watch_armed`]); so does loading a saved state.
+    /// over the balls (`src/dem/watch.rs`). Deleting or re-sorting balls keeps each ball's
+    /// watch; adding a ball disarms it ([`Simulation::watch_armed`]), and so does loading a
+    /// saved state.
     pub fn watch_moves(
         &mut self,
         origin: impl Iterator<Item = DVec3>,
@@ -397,7 +398,7 @@ impl Simulation {
             r.new_index[o as usize] = k as u32;
         }
         self.particles.permute(&r.order, &mut r.permute);
-        self.watch.disarm();
+        self.watch.permute(&r.order);
         let new_index = &r.new_index;
         for q in &mut self.pairs {
             q.a = new_index[q.a as usize];

@@ -60,13 +60,15 @@ impl Simulation {
     }
 
     /// `Δt_crit = min_i min(sqrt(m_i/k_tran,i), sqrt(I_i/k_rot,i))` (docs/physics.md §3), with the
-    /// inertial (possibly density-scaled) masses. Infinite when nothing bounds it.
+    /// inertial (possibly density-scaled) masses, over the balls this process owns (all of
+    /// them outside a domain). Infinite when nothing bounds it.
     pub fn critical_timestep(&mut self) -> f64 {
         self.ensure_lists(Outputs::Zero);
         let (kt, kr) = self.ball_stiffness();
         let p = &self.particles;
         let mut dt = f64::INFINITY;
-        for i in 0..p.len() {
+        // A ghost's rows are partial; its owner rank holds its full ones.
+        for i in 0..self.owned() {
             if kt[i] > 0.0 {
                 dt = dt.min((p.mass[i] / kt[i]).sqrt());
             }

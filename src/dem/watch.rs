@@ -5,8 +5,8 @@
 //! pass already holds every new position, so the test costs it a few loads, where a
 //! separate check would sweep every ball's arrays again at every step.
 //!
-//! Indices are memory slots: adding, deleting or re-sorting balls disarms the watch, and
-//! its owner arms it again.
+//! Indices are memory slots: deleting or re-sorting balls carries each ball's origin,
+//! distance and flag along, adding a ball disarms the watch, and its owner arms it again.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -101,6 +101,60 @@ impl MoveWatch {
                     .filter(|&i| self.moved[i as usize].load(Ordering::Relaxed)),
             );
         }
+    }
+
+    /// Keeps the balls whose `keep` entry is set, in order (a deletion).
+    pub(crate) fn retain(&mut self, keep: &[bool]) {
+        if !self.armed {
+            return;
+        }
+        let mut k = keep.iter();
+        self.origin.retain(|_| *k.next().unwrap());
+        let mut k = keep.iter();
+        self.limit2.retain(|_| *k.next().unwrap());
+        let mut k = keep.iter();
+        self.moved.retain(|_| *k.next().unwrap());
+    }
+
+    /// Puts ball `order[k]`'s entry in slot `k` (a re-sort).
+    pub(crate) fn permute(&mut self, order: &[u32]) {
+        if !self.armed {
+            return;
+        }
+        self.origin = order.iter().map(|&o| self.origin[o as usize]).collect();
+        self.limit2 = order.iter().map(|&o| self.limit2[o as usize]).collect();
+        self.moved = order
+            .iter()
+            .map(|&o| AtomicBool::new(self.moved[o as usize].load(Ordering::Relaxed)))
+            .collect();
+    }
+
+    /// Ball `i`'s origin, squared distance and flag, when armed (a ball moving to another
+    /// rank takes them along).
+    pub(crate) fn entry(&self, i: usize) -> Option<(DVec3, f64, bool)> {
+        self.armed.then(|| {
+            (
+                self.origin[i],
+                self.limit2[i],
+                self.moved[i].load(Ordering::Relaxed),
+            )
+        })
+    }
+
+    /// Arms the watch from per-ball entries (a rebuilt rank's balls).
+    pub(crate) fn arm_entries(&mut self, entries: impl Iterator<Item = (DVec3, f64, bool)>) {
+        self.origin.clear();
+        self.limit2.clear();
+        self.moved.clear();
+        let mut count = 0;
+        for (o, l, m) in entries {
+            self.origin.push(o);
+            self.limit2.push(l);
+            self.moved.push(AtomicBool::new(m));
+            count += m as u64;
+        }
+        self.count = count;
+        self.armed = true;
     }
 
     /// Ball `i` watched again from `origin`.

@@ -5,7 +5,8 @@
 //!
 //! Every call is collective: all ranks make it, in the same order.
 
-use std::sync::{Arc, Barrier, Mutex};
+use std::collections::VecDeque;
+use std::sync::{Arc, Barrier, Condvar, Mutex};
 
 use glam::DVec3;
 
@@ -36,6 +37,11 @@ pub trait Comm {
     );
     /// Rank `root`'s `bytes` on every rank.
     fn broadcast(&self, root: usize, bytes: &mut Vec<u8>);
+    /// Sends `v` to rank `to`, point to point (not collective): a batch's handout.
+    fn send_u64(&self, to: usize, v: u64);
+    /// Waits for a value sent here by [`Comm::send_u64`] from any rank; returns the sender
+    /// and the value.
+    fn recv_u64(&self) -> (usize, u64);
 }
 
 /// The sum over the ranks of each rank's exact accumulator, exactly (its words added as
@@ -76,6 +82,12 @@ impl Comm for Alone {
         recv.copy_from_slice(send);
     }
     fn broadcast(&self, _: usize, _: &mut Vec<u8>) {}
+    fn send_u64(&self, _: usize, _: u64) {
+        panic!("one process has no other rank to send to");
+    }
+    fn recv_u64(&self) -> (usize, u64) {
+        panic!("one process has no other rank to receive from");
+    }
 }
 
 /// Ranks as threads of one process, for tests: each thread holds one `ThreadComm` of a
@@ -91,6 +103,9 @@ struct Shared {
     barrier: Barrier,
     /// `mail[from * size + to]`.
     mail: Mutex<Vec<Vec<u8>>>,
+    /// Point-to-point values waiting for each rank: (sender, value).
+    post: Mutex<Vec<VecDeque<(usize, u64)>>>,
+    posted: Condvar,
 }
 
 impl ThreadComm {
@@ -101,6 +116,8 @@ impl ThreadComm {
             size,
             barrier: Barrier::new(size),
             mail: Mutex::new(vec![Vec::new(); size * size]),
+            post: Mutex::new(vec![VecDeque::new(); size]),
+            posted: Condvar::new(),
         });
         (0..size)
             .map(|rank| ThreadComm {
@@ -198,5 +215,18 @@ impl Comm for ThreadComm {
             vec![Vec::new(); n]
         };
         *bytes = std::mem::take(&mut self.all_to_all(&send)[root]);
+    }
+    fn send_u64(&self, to: usize, v: u64) {
+        self.shared.post.lock().unwrap()[to].push_back((self.rank, v));
+        self.shared.posted.notify_all();
+    }
+    fn recv_u64(&self) -> (usize, u64) {
+        let mut post = self.shared.post.lock().unwrap();
+        loop {
+            if let Some(m) = post[self.rank].pop_front() {
+                return m;
+            }
+            post = self.shared.posted.wait(post).unwrap();
+        }
     }
 }

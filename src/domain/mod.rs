@@ -35,7 +35,7 @@ use serde::{Deserialize, Serialize};
 use crate::dem::{
     Bond, BondState, BreakEvent, BreakMode, BrokenCounts, DemError, Simulation, Wall, WallSums,
 };
-use crate::dem::{Outputs, Particles, StepReduce};
+use crate::dem::{ContactSample, Outputs, Particles, StepReduce, WallContactSample};
 use crate::exact::{ExactSum, WORDS};
 use comm::{global_box, sum_exact, Comm};
 use decompose::{bisect, count_below, owner, Region};
@@ -61,12 +61,22 @@ struct Ball {
     ks: f64,
     friction: f64,
     pos0: DVec3,
+    /// The movement watch's origin, squared distance and flag, when armed.
+    watch: Option<(DVec3, f64, bool)>,
 }
 
 /// A pair's shear history or a bond, keyed by its balls' ids (a pair: lower id first; a
 /// bond: as it was installed).
 type History = (u64, u64, DVec3);
 type BondRec = (u64, u64, Bond);
+
+/// Force samples keyed by ids: contacts `(id_a, id_b, point, force on b)`, wall contacts
+/// `(wall, id, point, force on the ball)`.
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+struct Samples {
+    contacts: Vec<(u64, u64, DVec3, DVec3)>,
+    walls: Vec<(u32, u64, DVec3, DVec3)>,
+}
 
 /// What one rank sends another at a rebuild or a gather.
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
@@ -85,7 +95,8 @@ fn decode(b: &[u8]) -> Message {
     postcard::from_bytes(b).expect("a message from another rank of this build")
 }
 
-fn ball(p: &Particles, pos0: &[DVec3], i: usize) -> Ball {
+fn ball(s: &Simulation, i: usize) -> Ball {
+    let (p, pos0) = (&s.particles, &s.pos_at_rebuild);
     Ball {
         id: p.id[i],
         pos: p.pos[i],
@@ -102,6 +113,7 @@ fn ball(p: &Particles, pos0: &[DVec3], i: usize) -> Ball {
         ks: p.ks[i],
         friction: p.friction[i],
         pos0: pos0[i],
+        watch: s.watch.entry(i),
     }
 }
 
@@ -220,7 +232,7 @@ impl Domain {
         let shell = shell_width(&full, &*comm, false);
         let owned: Vec<Ball> = (0..p.len())
             .filter(|&i| owner(&regions, p.pos[i]) == me)
-            .map(|i| ball(p, &full.pos_at_rebuild, i))
+            .map(|i| ball(&full, i))
             .collect();
         let pairs = histories(&full, |_| true);
         let bonds = bond_records(&full, |_| true);
@@ -268,6 +280,43 @@ impl Domain {
     /// This rank's state (owned balls, then ghosts): for reading only.
     pub fn local(&self) -> &Simulation {
         &self.sim
+    }
+
+    /// This rank's state, to set what the owned balls feel (body forces, the movement
+    /// watch, the walls' servo targets alike on every rank); never to add, delete or move
+    /// balls.
+    pub(crate) fn local_mut(&mut self) -> &mut Simulation {
+        &mut self.sim
+    }
+
+    /// The communicator the domain's collectives go through.
+    pub fn comm(&self) -> &Rc<dyn Comm> {
+        &self.comm
+    }
+
+    /// Sets the time step from the critical one over every rank's balls
+    /// ([`Simulation::update_timestep`]): each rank's smallest, the smallest of those.
+    pub fn update_timestep(&mut self) -> f64 {
+        let mut x = [-self.sim.critical_timestep()];
+        self.comm.max_f64(&mut x);
+        let dt = self.sim.params().timestep_safety * -x[0];
+        self.sim.set_timestep_unchecked(dt);
+        self.sim.dt()
+    }
+
+    /// Bonds broken so far over all ranks, in tension, shear and by removal.
+    pub fn broken(&self) -> BrokenCounts {
+        let mut c = [0i64; 3];
+        for e in &self.breaks {
+            c[e.mode as usize] += 1;
+        }
+        self.comm.sum_i64(&mut c);
+        let b = self.start_broken;
+        BrokenCounts {
+            tension: b.tension + c[0] as u64,
+            shear: b.shear + c[1] as u64,
+            removal: b.removal + c[2] as u64,
+        }
     }
 
     /// Balls owned by this rank, and ghosts held by it.
@@ -371,11 +420,10 @@ impl Domain {
     pub fn gather(&self) -> Option<Simulation> {
         let (me, size) = (self.rank(), self.size());
         let s = &self.sim;
-        let p = &s.particles;
         let n = s.owned();
         let owned_lower = |a: u64, b: u64| (self.index.get(a.min(b)).unwrap() as usize) < n;
         let m = Message {
-            balls: (0..n).map(|i| ball(p, &s.pos_at_rebuild, i)).collect(),
+            balls: (0..n).map(|i| ball(s, i)).collect(),
             pairs: histories(s, |(a, b)| owned_lower(a, b)),
             bonds: bond_records(s, |(a, b)| owned_lower(a, b)),
             breaks: self.breaks.clone(),
@@ -425,6 +473,81 @@ impl Domain {
         full.watch = Default::default();
         full.ensure_lists(Outputs::Zero);
         Some(full)
+    }
+
+    /// [`Domain::gather`], with the last step's force samples of the whole state
+    /// ([`Simulation::contact_samples`], [`Simulation::wall_contact_samples`]) numbered as
+    /// its balls, on rank 0; `None` elsewhere. (The gathered state's own force outputs are
+    /// zero: they are the step's, not the state's.) Each contact comes from the
+    /// rank owning its lower-id ball, each wall contact from its ball's owner; the wall
+    /// contacts are listed wall by wall, as one process lists them.
+    #[allow(clippy::type_complexity)]
+    pub fn gather_with_samples(
+        &self,
+    ) -> Option<(Simulation, Vec<ContactSample>, Vec<WallContactSample>)> {
+        let s = &self.sim;
+        let (p, n) = (&s.particles, s.owned());
+        let owned = |i: u32| (i as usize) < n;
+        let mut m = Samples::default();
+        for c in s.contact_samples() {
+            let lower = if p.id[c.a as usize] < p.id[c.b as usize] {
+                c.a
+            } else {
+                c.b
+            };
+            if owned(lower) {
+                m.contacts.push((
+                    p.id[c.a as usize],
+                    p.id[c.b as usize],
+                    c.point,
+                    c.force_on_b,
+                ));
+            }
+        }
+        for (k, w) in s.wall_contact_samples_by_wall() {
+            if owned(w.ball) {
+                m.walls
+                    .push((k as u32, p.id[w.ball as usize], w.point, w.force_on_ball));
+            }
+        }
+        let mut send = vec![Vec::new(); self.size()];
+        send[0] = postcard::to_allocvec(&m).expect("serialising samples cannot fail");
+        let got = self.comm.all_to_all(&send);
+        if self.rank() != 0 {
+            self.gather();
+            return None;
+        }
+        let mut all = Samples::default();
+        for b in &got {
+            let m: Samples = postcard::from_bytes(b).expect("samples from a rank of this build");
+            all.contacts.extend(m.contacts);
+            all.walls.extend(m.walls);
+        }
+        let full = self.gather().expect("rank 0 gathers");
+        let mut index = IdMap::default();
+        index.set(full.particles.id.iter().copied());
+        let at = |id: u64| index.get(id).expect("a sampled ball is in the state");
+        let contacts = all
+            .contacts
+            .iter()
+            .map(|&(a, b, point, force_on_b)| ContactSample {
+                a: at(a),
+                b: at(b),
+                point,
+                force_on_b,
+            })
+            .collect();
+        all.walls.sort_unstable_by_key(|w| (w.0, w.1));
+        let walls = all
+            .walls
+            .iter()
+            .map(|&(_, id, point, force_on_ball)| WallContactSample {
+                ball: at(id),
+                point,
+                force_on_ball,
+            })
+            .collect();
+        Some((full, contacts, walls))
     }
 
     /// The state hash of the whole state ([`Simulation::state_hash`]) on rank 0, `None`
@@ -621,7 +744,7 @@ impl Domain {
         let mut msgs = vec![Message::default(); size];
         let mut keep = Vec::new();
         for i in 0..n {
-            let b = ball(p, &s.pos_at_rebuild, i);
+            let b = ball(s, i);
             if dest[i] == me {
                 keep.push(b);
             } else {
@@ -703,7 +826,18 @@ impl Domain {
         self.index.set(s.particles.id.iter().copied());
         s.pairs = local_pairs(&pairs, &self.index, n);
         s.bonds = local_bonds(&bonds, &self.index, n);
-        s.watch.disarm();
+        // The watch goes on for the balls it watched; a ghost is never flagged here.
+        if owned.iter().chain(&ghosts).all(|b| b.watch.is_some()) {
+            let ghost = |b: &Ball| b.watch.map(|(o, l, _)| (o, l, false));
+            s.watch.arm_entries(
+                owned
+                    .iter()
+                    .filter_map(|b| b.watch)
+                    .chain(ghosts.iter().filter_map(ghost)),
+            );
+        } else {
+            s.watch.disarm();
+        }
         s.scratch.bond_inc_dirty = true;
         s.rebuild(Outputs::Zero);
     }

@@ -158,4 +158,16 @@ impl Comm for MpiComm {
         }
         bytes.truncate(len as usize);
     }
+    fn send_u64(&self, to: usize, v: u64) {
+        self.world.process_at_rank(to as i32).send(&v);
+    }
+    fn recv_u64(&self) -> (usize, u64) {
+        // Probed at intervals: a blocking receive would spin a core for the whole wait
+        // (the batch server waits for hours).
+        while self.world.any_process().immediate_probe().is_none() {
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+        let (v, status) = self.world.any_process().receive::<u64>();
+        (status.source_rank() as usize, v)
+    }
 }

@@ -14,6 +14,7 @@
 mod geometry;
 mod index;
 mod lists;
+mod ranks;
 pub mod rings;
 mod set;
 mod tensor;

@@ -20,6 +20,16 @@ pub struct ParticleView<'a> {
 
 impl<'a> ParticleView<'a> {
     /// The view of the engine's balls.
+    /// The first `n` balls of `p` (a rank's own balls, before its ghosts).
+    pub fn first(p: &'a crate::dem::Particles, n: usize) -> Self {
+        Self {
+            pos: &p.pos()[..n],
+            vel: &p.vel()[..n],
+            radius: &p.radius()[..n],
+            id: &p.id()[..n],
+        }
+    }
+
     pub fn of(p: &'a crate::dem::Particles) -> Self {
         Self {
             pos: &p.pos,
@@ -97,7 +107,7 @@ impl Default for MeasureOptions {
 }
 
 /// Result of the cheap path: what the flow coupling needs every ~10 DEM steps (docs/physics.md §6.6).
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct CountAndStrainRate {
     /// N_ms: balls whose centroid is inside the sphere.
     pub count: u32,
@@ -114,7 +124,7 @@ impl CountAndStrainRate {
 }
 
 /// Result of the full path for one sphere (docs/physics.md §5).
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SphereMeasurement {
     /// N_ms: balls whose centroid is inside the sphere (the set P).
     pub count: u32,
@@ -139,7 +149,7 @@ pub struct SphereMeasurement {
 
 /// Per-ball contact lists (compressed rows), in the partners' id order, so every sum over a
 /// ball's contacts has a fixed order whatever the order of the balls and contacts.
-struct ContactTable {
+pub(super) struct ContactTable {
     start: Vec<u32>,
     /// `(contact index << 1) | side`, side 0: the ball is `a`, 1: it is `b`.
     entries: Vec<u32>,
@@ -148,7 +158,11 @@ struct ContactTable {
 }
 
 impl ContactTable {
-    fn build(ids: &[u64], contacts: &[ContactSample], walls: &[WallContactSample]) -> Self {
+    pub(super) fn build(
+        ids: &[u64],
+        contacts: &[ContactSample],
+        walls: &[WallContactSample],
+    ) -> Self {
         let n = ids.len();
         assert!(contacts.len() < (1 << 31), "too many contacts");
         let mut start = vec![0u32; n + 1];
@@ -316,22 +330,7 @@ impl MeasureSet {
             .par_iter()
             .map_init(
                 || (Vec::new(), Vec::new()),
-                |(cand, inside), s| {
-                    cand.clear();
-                    inside.clear();
-                    index.candidates(s.centre, s.radius, cand);
-                    cand.sort_unstable_by_key(|&i| view.id[i as usize]);
-                    let r2 = s.radius * s.radius;
-                    inside.extend(
-                        cand.iter()
-                            .copied()
-                            .filter(|&i| (view.pos[i as usize] - s.centre).length_squared() < r2),
-                    );
-                    CountAndStrainRate {
-                        count: inside.len() as u32,
-                        velocity_gradient: fit(view, inside),
-                    }
-                },
+                |(cand, inside), s| count_one(s, view, index, cand, inside),
             )
             .collect()
     }
@@ -369,7 +368,7 @@ impl MeasureSet {
     }
 
     #[allow(clippy::too_many_arguments)]
-    fn full_one(
+    pub(super) fn full_one(
         &self,
         s: &MeasureSphere,
         view: &ParticleView,
@@ -518,6 +517,30 @@ fn check_view(view: &ParticleView, index: &BallIndex) {
         "ParticleView slices differ in length"
     );
     assert_eq!(index.len(), view.pos.len(), "index built for other balls");
+}
+
+/// Count and velocity gradient of one sphere: its balls in ascending id order.
+pub(super) fn count_one(
+    s: &MeasureSphere,
+    view: &ParticleView,
+    index: &BallIndex,
+    cand: &mut Vec<u32>,
+    inside: &mut Vec<u32>,
+) -> CountAndStrainRate {
+    cand.clear();
+    inside.clear();
+    index.candidates(s.centre, s.radius, cand);
+    cand.sort_unstable_by_key(|&i| view.id[i as usize]);
+    let r2 = s.radius * s.radius;
+    inside.extend(
+        cand.iter()
+            .copied()
+            .filter(|&i| (view.pos[i as usize] - s.centre).length_squared() < r2),
+    );
+    CountAndStrainRate {
+        count: inside.len() as u32,
+        velocity_gradient: fit(view, inside),
+    }
 }
 
 pub(super) fn fit(view: &ParticleView, inside: &[u32]) -> Option<DMat3> {

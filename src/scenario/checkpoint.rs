@@ -19,7 +19,7 @@ pub const MAGIC: &[u8; 8] = b"SANDRUN\0";
 /// Version of the run checkpoint format (3: length and CRC-32 of the payload; 4: the
 /// coupling's block-porosity rule; 5: the sanding-onset rule and the grains produced per
 /// block sphere).
-pub const VERSION: u32 = 5;
+pub const VERSION: u32 = 6;
 /// magic, version, payload length (u64), CRC-32 of the payload (u32).
 const HEADER: usize = 8 + 4 + 8 + 4;
 

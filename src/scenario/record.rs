@@ -164,11 +164,12 @@ pub fn measure_rings(
     }
     let p = &spec.sim.particles;
     let view = ParticleView::of(p);
-    let rings = layout.measure(
-        &view,
-        &spec.sim.contact_samples(),
-        &spec.sim.wall_contact_samples(),
-    );
+    // The last step's forces: kept beside the state when it was gathered from ranks.
+    let (contacts, walls) = match c {
+        Some(c) => c.force_samples(),
+        None => (spec.sim.contact_samples(), spec.sim.wall_contact_samples()),
+    };
+    let rings = layout.measure(&view, &contacts, &walls);
     let t = spec.sim.time();
     let mut prof = RingProfile {
         time_s: t,

@@ -7,6 +7,7 @@
 
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
+use std::rc::Rc;
 use std::time::Instant;
 
 use super::checkpoint::{self, Checkpoint, Which};
@@ -17,6 +18,7 @@ use super::record::{
 use super::{Scenario, ScenarioError};
 use crate::cancel::Cancel;
 use crate::coupling::Coupled;
+use crate::domain::comm::{Alone, Comm};
 use crate::fsutil::write_atomic;
 use crate::output::vtk::VtkSeries;
 use crate::output::RingProfile;
@@ -36,6 +38,9 @@ pub enum RunError {
     Output(#[from] crate::output::OutputError),
     #[error("{0}")]
     Refused(String),
+    /// The error of another rank, which stopped this one at the same point.
+    #[error("on another rank: {0}")]
+    Remote(String),
     #[error("interrupted at flow iteration {iteration}; the state is saved: resume with `sanding resume {}`", dir.display())]
     Interrupted { iteration: u64, dir: PathBuf },
     #[error("{path}: {source}")]
@@ -111,15 +116,38 @@ fn available_memory() -> Option<u64> {
 /// Runs a scenario into `out`, which must not hold a previous run. A sweep runs each case
 /// into `out/KEY=VALUE/` and returns the last summary.
 pub fn run(scn: &Scenario, out: &Path, opts: &RunOptions) -> Result<RunSummary, RunError> {
+    run_on(scn, out, opts, &(Rc::new(Alone) as Rc<dyn Comm>))
+}
+
+/// [`run`] on the ranks of `comm` (docs/mpi.md): every rank calls it with the same
+/// arguments. Rank 0 checks, locks and writes the folder and prepares the specimen; the
+/// flow stage is split between the ranks ([`Coupled::split`]); every output is that of one
+/// process, byte for byte. An error on any rank stops every rank.
+pub fn run_on(
+    scn: &Scenario,
+    out: &Path,
+    opts: &RunOptions,
+    comm: &Rc<dyn Comm>,
+) -> Result<RunSummary, RunError> {
     scn.validate()?;
+    let root = comm.rank() == 0;
     if scn.is_multi() {
-        refuse_non_empty(out, false)?;
-        std::fs::create_dir_all(out).map_err(io(out))?;
-        let sp = out.join("scenario.toml");
-        write_atomic(&sp, scn.to_toml().as_bytes()).map_err(io(&sp))?;
+        settle(
+            &**comm,
+            if root {
+                (|| {
+                    refuse_non_empty(out, false)?;
+                    std::fs::create_dir_all(out).map_err(io(out))?;
+                    let sp = out.join("scenario.toml");
+                    write_atomic(&sp, scn.to_toml().as_bytes()).map_err(io(&sp))
+                })()
+            } else {
+                Ok(())
+            },
+        )?;
         let mut last = None;
         for (sub, case) in scn.expand()? {
-            last = Some(run(&case, &out.join(sub), opts)?);
+            last = Some(run_on(&case, &out.join(sub), opts, comm)?);
         }
         return Ok(last.expect("a sweep has at least one case"));
     }
@@ -135,15 +163,84 @@ pub fn run(scn: &Scenario, out: &Path, opts: &RunOptions) -> Result<RunSummary, 
             )));
         }
     }
-    refuse_non_empty(out, opts.force)?;
-    std::fs::create_dir_all(out).map_err(io(out))?;
-    let _lock = lock_folder(out)?;
-    if opts.force {
-        clear_unfinished(out)?;
+    let _lock = settle(
+        &**comm,
+        if root {
+            (|| {
+                refuse_non_empty(out, opts.force)?;
+                std::fs::create_dir_all(out).map_err(io(out))?;
+                let lock = lock_folder(out)?;
+                if opts.force {
+                    clear_unfinished(out)?;
+                }
+                let sp = out.join("scenario.toml");
+                write_atomic(&sp, scn.to_toml().as_bytes()).map_err(io(&sp))?;
+                Ok(Some(lock))
+            })()
+        } else {
+            Ok(None)
+        },
+    )?;
+    drive(scn, out, None, opts, comm)
+}
+
+/// Every rank's result of a step only some ranks do: an error on any rank is returned on
+/// every rank (elsewhere as [`RunError::Remote`], with the lowest failing rank's message).
+fn settle<T>(comm: &dyn Comm, r: Result<T, RunError>) -> Result<T, RunError> {
+    settle_flag(comm, r, false).map(|(t, _)| t)
+}
+
+/// [`settle`], and whether any rank raised `flag` (one collective for both).
+fn settle_flag<T>(
+    comm: &dyn Comm,
+    r: Result<T, RunError>,
+    flag: bool,
+) -> Result<(T, bool), RunError> {
+    if comm.size() == 1 {
+        return r.map(|t| (t, flag));
     }
-    let sp = out.join("scenario.toml");
-    write_atomic(&sp, scn.to_toml().as_bytes()).map_err(io(&sp))?;
-    drive(scn, out, None, opts)
+    let mut msg = vec![flag as u8];
+    if let Err(e) = &r {
+        msg.extend_from_slice(e.to_string().as_bytes());
+    }
+    let all = comm.all_to_all(&vec![msg; comm.size()]);
+    let any = all.iter().any(|m| m[0] == 1);
+    match r {
+        Err(e) => Err(e),
+        Ok(t) => match all.iter().find(|m| m.len() > 1) {
+            Some(m) => Err(RunError::Remote(
+                String::from_utf8_lossy(&m[1..]).into_owned(),
+            )),
+            None => Ok((t, any)),
+        },
+    }
+}
+
+/// Rank 0's `make()` on every rank, as bytes (its error stops every rank).
+fn from_root(
+    comm: &dyn Comm,
+    make: impl FnOnce() -> Result<Vec<u8>, RunError>,
+) -> Result<Vec<u8>, RunError> {
+    let mine = if comm.rank() == 0 {
+        make()
+    } else {
+        Ok(Vec::new())
+    };
+    if comm.size() == 1 {
+        return mine;
+    }
+    let mut bytes = match &mine {
+        Ok(b) => [&[0u8][..], b].concat(),
+        Err(e) => [&[1u8][..], e.to_string().as_bytes()].concat(),
+    };
+    comm.broadcast(0, &mut bytes);
+    match (mine, bytes[0]) {
+        (Err(e), _) => Err(e),
+        (Ok(_), 1) => Err(RunError::Remote(
+            String::from_utf8_lossy(&bytes[1..]).into_owned(),
+        )),
+        (Ok(_), _) => Ok(bytes.split_off(1)),
+    }
 }
 
 /// Takes the advisory lock of a run folder (`DIR/.lock`, holding the writer's pid) for as
@@ -230,28 +327,68 @@ fn clear_unfinished(dir: &Path) -> Result<(), RunError> {
 
 /// Continues the run in `dir` from its last checkpoint (for a sweep: every unfinished case).
 pub fn resume(dir: &Path, opts: &RunOptions) -> Result<RunSummary, RunError> {
-    let scn = RunFolder::open(dir)?.scenario()?;
+    resume_on(dir, opts, &(Rc::new(Alone) as Rc<dyn Comm>))
+}
+
+/// [`resume`] on the ranks of `comm`, as [`run_on`]: a run checkpointed on any number of
+/// ranks continues on any other.
+pub fn resume_on(
+    dir: &Path,
+    opts: &RunOptions,
+    comm: &Rc<dyn Comm>,
+) -> Result<RunSummary, RunError> {
+    let root = comm.rank() == 0;
+    let text = from_root(&**comm, || {
+        RunFolder::open(dir)?;
+        let p = dir.join("scenario.toml");
+        std::fs::read(&p).map_err(io(&p))
+    })?;
+    let scn = Scenario::from_toml(&String::from_utf8_lossy(&text))
+        .map_err(|e| RunError::Refused(format!("{}: {e}", dir.join("scenario.toml").display())))?;
     if scn.is_multi() {
         let mut last = None;
         for (sub, case) in scn.expand()? {
             let d = dir.join(&sub);
-            let (newest, previous) = checkpoint::paths(&d);
-            last = Some(if d.join("summary.json").exists() {
-                continue;
-            } else if newest.exists() || previous.exists() {
-                resume(&d, opts)?
-            } else {
-                if d.exists() {
-                    std::fs::remove_dir_all(&d).map_err(io(&d))?;
-                }
-                run(&case, &d, opts)?
+            // What rank 0 finds: 0 finished, 1 to resume, 2 to run afresh.
+            let what = from_root(&**comm, || {
+                let (newest, previous) = checkpoint::paths(&d);
+                Ok(vec![if d.join("summary.json").exists() {
+                    0
+                } else if newest.exists() || previous.exists() {
+                    1
+                } else {
+                    if d.exists() {
+                        std::fs::remove_dir_all(&d).map_err(io(&d))?;
+                    }
+                    2
+                }])
+            })?;
+            last = Some(match what[0] {
+                0 => continue,
+                1 => resume_on(&d, opts, comm)?,
+                _ => run_on(&case, &d, opts, comm)?,
             });
         }
         return last.ok_or_else(|| RunError::Refused("every case of the sweep is finished".into()));
     }
-    let _lock = lock_folder(dir)?;
-    let ck = checkpoint::load(dir, opts.checkpoint)?;
-    drive(&scn, dir, Some(ck), opts)
+    let _lock = settle(
+        &**comm,
+        if root {
+            lock_folder(dir).map(Some)
+        } else {
+            Ok(None)
+        },
+    )?;
+    let ck = if comm.size() == 1 {
+        checkpoint::load(dir, opts.checkpoint)?
+    } else {
+        let bytes = from_root(&**comm, || {
+            let c = checkpoint::load(dir, opts.checkpoint)?;
+            Ok(postcard::to_allocvec(&c).expect("a checkpoint serialises"))
+        })?;
+        postcard::from_bytes(&bytes).expect("a checkpoint of this build")
+    };
+    drive(&scn, dir, Some(ck), opts, comm)
 }
 
 /// The drilled specimen of a scenario, as `sanding run` makes it before the flow: loaded from
@@ -318,8 +455,10 @@ fn drive(
     dir: &Path,
     ck: Option<Checkpoint>,
     opts: &RunOptions,
+    comm: &Rc<dyn Comm>,
 ) -> Result<RunSummary, RunError> {
-    let quiet = opts.quiet || std::env::var_os("SANDING_QUIET").is_some();
+    let root = comm.rank() == 0;
+    let quiet = !root || opts.quiet || std::env::var_os("SANDING_QUIET").is_some();
     let mut log = Log { quiet, bar: None };
     let t0 = Instant::now();
     let (spec, coupling, mut rec) = match ck {
@@ -329,51 +468,80 @@ fn drive(
         }
         None => {
             log.line(&format!("[run] {} → {}", scn.run.name, dir.display()));
-            let spec = prepare(scn, &log, opts.specimen_cache.as_deref())?;
+            let cache = opts.specimen_cache.as_deref();
+            let spec = if comm.size() == 1 {
+                prepare(scn, &log, cache)?
+            } else {
+                // Prepared on rank 0; every rank starts from the same bytes.
+                let bytes = from_root(&**comm, || Ok(prepare(scn, &log, cache)?.to_bytes()))?;
+                Specimen::from_bytes(&bytes)?
+            };
             let p = dir.join("specimen.log");
-            write_atomic(&p, specimen_log(&spec).as_bytes()).map_err(io(&p))?;
+            let written = if root {
+                write_atomic(&p, specimen_log(&spec).as_bytes()).map_err(io(&p))
+            } else {
+                Ok(())
+            };
+            settle(&**comm, written)?;
             (spec, None, RunRecords::default())
         }
     };
     let wall0 = rec.wall_time;
 
     if !scn.flow.enabled {
-        // Dry run: the specimen after drilling and the pre-flow stage.
-        let mut spec = spec;
-        if !rec.preparation_done {
-            spec.sim.run(scn.loading.preflow_steps)?;
-            rec.preparation_done = true;
-        }
-        let ring = measure_rings(&spec, scn, None, &mut rec);
-        write_tables(scn, dir, &spec, None, &rec)?;
-        let wall = wall0 + t0.elapsed().as_secs_f64();
-        let summary = summary(scn, &spec, None, &rec, wall, ring.as_ref());
-        finish(scn, dir, &summary, &log)?;
-        return Ok(summary);
+        // Dry run: the specimen after drilling and the pre-flow stage, on rank 0.
+        let done = if root {
+            (|| {
+                let mut spec = spec;
+                if !rec.preparation_done {
+                    spec.sim.run(scn.loading.preflow_steps)?;
+                    rec.preparation_done = true;
+                }
+                let ring = measure_rings(&spec, scn, None, &mut rec);
+                write_tables(scn, dir, &spec, None, &rec)?;
+                let wall = wall0 + t0.elapsed().as_secs_f64();
+                let summary = summary(scn, &spec, None, &rec, wall, ring.as_ref());
+                finish(scn, dir, &summary, &log)?;
+                Ok(summary)
+            })()
+        } else {
+            Err(RunError::Refused(String::new()))
+        };
+        return share_summary(&**comm, done);
     }
 
-    let c = match coupling {
-        Some(state) => {
-            let mut c = Coupled::restore(spec, state)?;
-            c.spec.sim.set_reorder_every(opts.reorder_every);
-            c
-        }
-        None => {
-            let mut c = Coupled::new(spec, scn.coupling(), scn.schedule())?;
-            c.spec.sim.set_reorder_every(opts.reorder_every);
-            c.run_dry(scn.loading.preflow_steps)?;
-            c
-        }
+    let mut c = match coupling {
+        Some(state) => Coupled::restore(spec, state)?,
+        None => Coupled::new(spec, scn.coupling(), scn.schedule())?,
     };
+    if comm.size() > 1 {
+        c.split(comm.clone())?;
+    } else {
+        c.spec.sim.set_reorder_every(opts.reorder_every);
+    }
+    if !rec.preparation_done {
+        c.run_dry(scn.loading.preflow_steps)?;
+    }
     rec.preparation_done = true;
     // From here a stop request is answered with a checkpoint, not lost work.
     opts.cancel.set_checkpointable(true);
-    let result = flow(scn, dir, opts, &mut log, c, rec, t0, wall0);
+    let result = flow(scn, dir, opts, &mut log, c, rec, t0, wall0, comm);
     opts.cancel.set_checkpointable(false);
     result
 }
 
+/// Rank 0's summary on every rank (the others pass any error, which is ignored).
+fn share_summary(comm: &dyn Comm, r: Result<RunSummary, RunError>) -> Result<RunSummary, RunError> {
+    if comm.size() == 1 {
+        return r;
+    }
+    let bytes = from_root(comm, || r.map(|s| s.to_json().into_bytes()))?;
+    serde_json::from_slice(&bytes)
+        .map_err(|e| RunError::Remote(format!("rank 0's summary does not parse: {e}")))
+}
+
 /// The coupled iterations, from the state in `c` to the end of the schedule or a stop.
+/// Every rank iterates; rank 0 writes.
 #[allow(clippy::too_many_arguments)]
 fn flow(
     scn: &Scenario,
@@ -384,7 +552,9 @@ fn flow(
     mut rec: RunRecords,
     t0: Instant,
     wall0: f64,
+    comm: &Rc<dyn Comm>,
 ) -> Result<RunSummary, RunError> {
+    let root = comm.rank() == 0;
     let quiet = log.quiet;
     let total_time: f64 = c.state.schedule.iter().map(|s| s.max_time).sum();
     if !quiet && std::io::stderr().is_terminal() {
@@ -397,29 +567,43 @@ fn flow(
         );
         log.bar = Some(bar);
     }
-    let mut vtk = VtkSeries::open(dir.join("vtk"))?;
+    let mut vtk = if root {
+        Some(VtkSeries::open(dir.join("vtk"))?)
+    } else {
+        None
+    };
     let mut last_ring = None;
     while !c.finished() {
         let tick = Instant::now();
-        let steps0 = c.spec.sim.steps();
+        // (`spec.sim` is stale on ranks other than 0; the records are not.)
+        let steps0 = c
+            .state
+            .records
+            .last()
+            .map_or(c.spec.sim.steps(), |r| r.step);
         c.iterate()?;
         let last = *c
             .state
             .records
             .last()
             .expect("an iteration leaves a record");
-        let sps = (c.spec.sim.steps() - steps0) as f64 / tick.elapsed().as_secs_f64();
+        let sps = (last.step - steps0) as f64 / tick.elapsed().as_secs_f64();
         rec.flow_wall_time += tick.elapsed().as_secs_f64();
-        rec.flow_steps += c.spec.sim.steps() - steps0;
-        last_ring = measure_rings(&c.spec, scn, Some(&c), &mut rec);
-        push_blocks(&c, &mut rec);
-        push_breakout(&c, scn, last_ring.as_ref(), &mut rec);
+        rec.flow_steps += last.step - steps0;
         let it = c.state.iteration;
-        let every = scn.output.vtk_every;
-        if (every > 0 && it.is_multiple_of(every)) || c.finished() {
-            write_vtk(&mut vtk, &c, &mut rec)?;
-        }
-        write_tables(scn, dir, &c.spec, Some(&c), &rec)?;
+        let written = match &mut vtk {
+            Some(vtk) => (|| {
+                last_ring = measure_rings(&c.spec, scn, Some(&c), &mut rec);
+                push_blocks(&c, &mut rec);
+                push_breakout(&c, scn, last_ring.as_ref(), &mut rec);
+                let every = scn.output.vtk_every;
+                if (every > 0 && it.is_multiple_of(every)) || c.finished() {
+                    write_vtk(vtk, &c, &mut rec)?;
+                }
+                write_tables(scn, dir, &c.spec, Some(&c), &rec)
+            })(),
+            None => Ok(()),
+        };
         let elapsed_flow = last.time_s - c.state.flow_start_time;
         let msg = format!(
             "t {:.4} s, {:.0} steps/s, sand {:.3} g, bonds broken {} T / {} S, step {}",
@@ -438,17 +622,23 @@ fn flow(
             None => log.line(&format!("[flow] iteration {it}: {msg}")),
         }
         let stop = opts.stop_after_iterations.is_some_and(|n| it >= n);
-        let interrupted = opts.cancel.is_requested() || stop;
+        // A stop request on any rank stops every rank at this iteration.
+        let ((), interrupted) = settle_flag(&**comm, written, opts.cancel.is_requested() || stop)?;
         if interrupted || it.is_multiple_of(scn.output.checkpoint_every.max(1)) || c.finished() {
             rec.wall_time = wall0 + t0.elapsed().as_secs_f64();
-            checkpoint::save(
-                dir,
-                &Checkpoint {
-                    specimen: c.spec.to_bytes(),
-                    coupling: Some(c.snapshot().clone()),
-                    records: rec.clone(),
-                },
-            )?;
+            let saved = if root {
+                checkpoint::save(
+                    dir,
+                    &Checkpoint {
+                        specimen: c.spec.to_bytes(),
+                        coupling: Some(c.snapshot().clone()),
+                        records: rec.clone(),
+                    },
+                )
+            } else {
+                Ok(())
+            };
+            settle(&**comm, saved)?;
         }
         if interrupted && !c.finished() {
             if let Some(b) = &log.bar {
@@ -463,16 +653,20 @@ fn flow(
     if let Some(b) = &log.bar {
         b.finish();
     }
-    let summary = summary(
-        scn,
-        &c.spec,
-        Some(&c),
-        &rec,
-        wall0 + t0.elapsed().as_secs_f64(),
-        last_ring.as_ref(),
-    );
-    finish(scn, dir, &summary, log)?;
-    Ok(summary)
+    let done = if root {
+        let summary = summary(
+            scn,
+            &c.spec,
+            Some(&c),
+            &rec,
+            wall0 + t0.elapsed().as_secs_f64(),
+            last_ring.as_ref(),
+        );
+        finish(scn, dir, &summary, log).map(|()| summary)
+    } else {
+        Err(RunError::Refused(String::new()))
+    };
+    share_summary(&**comm, done)
 }
 
 fn summary(
