@@ -199,3 +199,70 @@ fn deleting_balls_by_id_on_ranks_equals_one_process() {
         );
     }
 }
+
+/// A gas of balls flying across the ranks' regions in a walled box, undamped: neighbours
+/// change all the time, so every ghost must be renewed at every rebuild.
+fn gas() -> Simulation {
+    use glam::DVec3;
+    let prm = sanding::dem::DemParams {
+        local_damping: 0.0,
+        ..Default::default()
+    };
+    let mut sim = Simulation::new(prm, 1).unwrap();
+    let mat = sanding::dem::BallMaterial::default();
+    let (n, h) = (12, 3e-3);
+    for k in 0..n * n * n {
+        let c = DVec3::new((k % n) as f64, ((k / n) % n) as f64, (k / (n * n)) as f64);
+        let r = 0.8e-3 + 0.4e-3 * ((k * 7) % 11) as f64 / 10.0;
+        sim.add_ball(c * h + h, r, &mat).unwrap();
+        let a = k as f64 * 2.399963;
+        sim.particles.vel_mut()[k] = DVec3::new(a.cos(), a.sin(), (0.7 * a).cos()) * 20.0;
+    }
+    let lo = DVec3::ZERO;
+    let hi = DVec3::splat((n + 1) as f64 * h);
+    for w in sanding::dem::box_walls(lo, hi, 1e8).unwrap() {
+        sim.add_wall(w);
+    }
+    sim.update_timestep();
+    sim
+}
+
+/// The time step recomputed over the ranks after every step (as the flow coupling does at
+/// each iteration, whenever a rebuild is due) gives the time steps and the state of one
+/// process doing the same: the lists it needs come from a redistribution, so the ghosts
+/// stay complete.
+#[test]
+fn the_time_step_over_ranks_is_that_of_one_process() {
+    let base = gas();
+    let mut alone = base.clone();
+    let mut dts = Vec::new();
+    for _ in 0..3000 {
+        alone.step().unwrap();
+        dts.push(alone.update_timestep());
+    }
+    let want = alone.state_hash();
+    // Balls travel many diameters, across the ranks' regions.
+    let travel = (base.particles.pos().iter())
+        .zip(alone.particles.pos())
+        .map(|(a, b)| (*a - *b).length())
+        .fold(0.0, f64::max);
+    assert!(travel > 10.0 * 1.6e-3, "largest travel {travel} m");
+    for ranks in [2, 3] {
+        let b = base.clone();
+        let (full, got) = on_ranks(ranks, move |comm| {
+            let mut d = Domain::distribute(b.clone(), comm).unwrap();
+            let mut dts = Vec::new();
+            for _ in 0..3000 {
+                d.step().unwrap();
+                dts.push(d.update_timestep());
+            }
+            d.gather().map(|s| (s, dts))
+        });
+        let first = got.iter().zip(&dts).position(|(a, b)| a != b);
+        assert_eq!(
+            first, None,
+            "{ranks} ranks: the time step differs from that step on"
+        );
+        assert_eq!(full.state_hash(), want, "{ranks} ranks: state");
+    }
+}

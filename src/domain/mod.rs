@@ -297,6 +297,11 @@ impl Domain {
     /// Sets the time step from the critical one over every rank's balls
     /// ([`Simulation::update_timestep`]): each rank's smallest, the smallest of those.
     pub fn update_timestep(&mut self) -> f64 {
+        // The lists must come from a redistribution, never from a rebuild of this rank's
+        // part alone (which would skip one and leave the ghosts stale).
+        if self.sim.needs_rebuild {
+            self.redistribute();
+        }
         let mut x = [-self.sim.critical_timestep()];
         self.comm.max_f64(&mut x);
         let dt = self.sim.params().timestep_safety * -x[0];
