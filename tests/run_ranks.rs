@@ -181,7 +181,7 @@ fn an_error_on_rank_zero_stops_every_rank() {
 }
 
 /// A batch on 3 ranks (rank 0 serving runs to ranks 1 and 2) writes the folders and
-/// results of `--jobs 1`.
+/// results of `--jobs 1`. (`.ci/mpi-check` runs four under mpirun.)
 #[test]
 fn a_batch_over_ranks_writes_what_one_job_writes() {
     use sanding::batch::{run_batch, run_batch_on, Batch, BatchOptions, Status};
@@ -192,14 +192,14 @@ fn a_batch_over_ranks_writes_what_one_job_writes() {
     std::fs::write(
         &m,
         format!(
-            "[base]\nfile = {:?}\nseeds = [3, 4]\n[[runs]]\n\"flow.k_sanded_darcy\" = 50.0\n\
+            "[base]\nfile = {:?}\nseeds = [3]\n[[runs]]\n\"flow.k_sanded_darcy\" = 50.0\n\
              [[runs]]\n\"flow.k_sanded_darcy\" = 100.0\n",
             tiny.display().to_string()
         ),
     )
     .unwrap();
     let batch = Batch::from_file(&m).unwrap();
-    assert_eq!(batch.runs.len(), 4);
+    assert_eq!(batch.runs.len(), 2);
     let opts = BatchOptions {
         jobs: 1,
         quiet: true,
