@@ -65,8 +65,8 @@ fn resume(ranks: usize, dir: &Path, cache: &Path) {
     .unwrap();
 }
 
-/// Every file of a run folder that must not depend on the ranks, with its bytes:
-/// the tables, the VTK series and summary.json without its wall times.
+/// Every file of a run folder that must not depend on the ranks, with its bytes: the
+/// tables, the VTK series, the figures and summary.json without its wall times.
 fn outputs(dir: &Path) -> Vec<(String, Vec<u8>)> {
     let mut out = Vec::new();
     let mut stack = vec![dir.to_path_buf()];
@@ -75,9 +75,7 @@ fn outputs(dir: &Path) -> Vec<(String, Vec<u8>)> {
             let p = e.unwrap().path();
             let name = p.strip_prefix(dir).unwrap().display().to_string();
             if p.is_dir() {
-                if name != "figures" {
-                    stack.push(p);
-                }
+                stack.push(p);
                 continue;
             }
             if name.ends_with(".bin") || name == ".lock" || name == "specimen.log" {
