@@ -46,10 +46,27 @@ fn on_ranks(
     results.into_iter().next().unwrap()
 }
 
-fn run(ranks: usize, out: &Path, cache: &Path, stop_after: Option<u64>) -> Result<(), String> {
+/// How a test run is stopped: after this many flow iterations, or by a stop request made
+/// on one rank before it starts.
+#[derive(Clone, Copy)]
+enum Stop {
+    Never,
+    After(u64),
+    RequestedOn(usize),
+}
+
+fn run(ranks: usize, out: &Path, cache: &Path, stop: Stop) -> Result<(), String> {
     let (out, cache) = (out.to_path_buf(), cache.to_path_buf());
     on_ranks(ranks, move |comm| {
-        run_on(&tiny(), &out, &options(&cache, stop_after), &comm)
+        let after = match stop {
+            Stop::After(n) => Some(n),
+            _ => None,
+        };
+        let opts = options(&cache, after);
+        if matches!(stop, Stop::RequestedOn(r) if r == comm.rank()) {
+            opts.cancel.request();
+        }
+        run_on(&tiny(), &out, &opts, &comm)
             .map(|_| ())
             .map_err(|e| e.to_string())
     })
@@ -121,7 +138,7 @@ fn assert_same(a: &Path, b: &Path) {
 fn a_run_on_two_or_three_ranks_writes_what_one_process_writes() {
     let dir = tmp("runs");
     let cache = dir.join("cache");
-    run(1, &dir.join("r1"), &cache, None).unwrap();
+    run(1, &dir.join("r1"), &cache, Stop::Never).unwrap();
     let produced = std::fs::read_to_string(dir.join("r1/produced.csv")).unwrap();
     let breaks = std::fs::read_to_string(dir.join("r1/breaks.csv")).unwrap();
     // The comparison means something: grains were produced and bonds broke.
@@ -129,12 +146,12 @@ fn a_run_on_two_or_three_ranks_writes_what_one_process_writes() {
     assert!(breaks.lines().count() > 1, "no bond broke");
     for ranks in [2, 3] {
         let out = dir.join(format!("r{ranks}"));
-        run(ranks, &out, &cache, None).unwrap();
+        run(ranks, &out, &cache, Stop::Never).unwrap();
         assert_same(&dir.join("r1"), &out);
     }
     // Stopped on 3 ranks after 2 iterations, resumed on 2: the uninterrupted run.
     let out = dir.join("stopped");
-    let err = run(3, &out, &cache, Some(2)).unwrap_err();
+    let err = run(3, &out, &cache, Stop::After(2)).unwrap_err();
     assert!(err.contains("interrupted at flow iteration 2"), "{err}");
     resume(2, &out, &cache);
     assert_same(&dir.join("r1"), &out);
@@ -147,19 +164,9 @@ fn a_run_on_two_or_three_ranks_writes_what_one_process_writes() {
 fn a_stop_on_one_rank_stops_every_rank_together() {
     let dir = tmp("stop");
     let cache = dir.join("cache");
-    run(1, &dir.join("whole"), &cache, None).unwrap();
+    run(1, &dir.join("whole"), &cache, Stop::Never).unwrap();
     let out = dir.join("stopped");
-    let (o, c) = (out.clone(), cache.clone());
-    let err = on_ranks(3, move |comm| {
-        let opts = options(&c, None);
-        if comm.rank() == 2 {
-            opts.cancel.request();
-        }
-        run_on(&tiny(), &o, &opts, &comm)
-            .map(|_| ())
-            .map_err(|e| e.to_string())
-    })
-    .unwrap_err();
+    let err = run(3, &out, &cache, Stop::RequestedOn(2)).unwrap_err();
     assert!(err.contains("interrupted at flow iteration 1"), "{err}");
     assert!(!out.join("summary.json").exists());
     resume(1, &out, &cache);
@@ -173,7 +180,7 @@ fn an_error_on_rank_zero_stops_every_rank() {
     let out = dir.join("out");
     std::fs::create_dir_all(&out).unwrap();
     std::fs::write(out.join("stray.txt"), "not a run").unwrap();
-    let err = run(3, &out, &dir.join("cache"), None).unwrap_err();
+    let err = run(3, &out, &dir.join("cache"), Stop::Never).unwrap_err();
     assert!(err.contains("not empty and not a run folder"), "{err}");
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -233,33 +233,7 @@ fn parse_box(s: &str) -> anyhow::Result<(DVec3, DVec3)> {
 pub fn run(a: BenchArgs) -> anyhow::Result<()> {
     #[cfg(feature = "mpi")]
     if sanding::domain::mpi::launched_by_mpirun() {
-        if a.threads == Some(0) {
-            bail!("--threads must be at least 1");
-        }
-        // The node's cores shared between the ranks started on it.
-        let threads = a.threads.unwrap_or(
-            (std::thread::available_parallelism().map_or(1, |n| n.get())
-                / sanding::domain::mpi::local_ranks())
-            .max(1),
-        );
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()?;
-        // MPI is initialised and called on the one worker thread that runs this closure
-        // (MPI_THREAD_FUNNELED), so the rank's stepping joins its pool without a hand-off.
-        let (rank, result) = pool.install(|| match sanding::domain::mpi::MpiComm::init() {
-            Ok(c) => {
-                let comm: Rc<dyn Comm> = Rc::new(c);
-                (comm.rank(), packing_bench(a, Some(comm)))
-            }
-            Err(e) => (0, Err(anyhow::Error::msg(e))),
-        });
-        if rank != 0 {
-            // Rank 0 reports; the others only say whether they failed (MPI is finalised
-            // when the last reference to the communicator goes, before the exit).
-            std::process::exit(result.is_err() as i32);
-        }
-        return result;
+        return super::on_mpi_ranks(a.threads, |comm| packing_bench(a, Some(comm)));
     }
     packing_bench(a, None)
 }

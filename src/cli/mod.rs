@@ -31,34 +31,43 @@ pub(crate) fn on_ranks<T: Send>(
 ) -> anyhow::Result<T> {
     #[cfg(feature = "mpi")]
     if sanding::domain::mpi::launched_by_mpirun() {
-        if threads == Some(0) {
-            anyhow::bail!("--threads must be at least 1");
-        }
-        let n = threads.unwrap_or(
-            (std::thread::available_parallelism().map_or(1, |n| n.get())
-                / sanding::domain::mpi::local_ranks())
-            .max(1),
-        );
-        let pool = rayon::ThreadPoolBuilder::new().num_threads(n).build()?;
-        // MPI is initialised and called on the one worker that runs this closure
-        // (MPI_THREAD_FUNNELED), and finalised there when the communicator goes.
-        let (rank, result) = pool.install(|| match sanding::domain::mpi::MpiComm::init() {
-            Ok(c) => {
-                let comm: Rc<dyn Comm> = Rc::new(c);
-                (comm.rank(), f(comm))
-            }
-            Err(e) => (0, Err(anyhow::Error::msg(e))),
-        });
-        if rank != 0 {
-            std::process::exit(match &result {
-                Ok(_) => 0,
-                Err(e) if is_stop(e) => crate::STOPPED_EXIT,
-                Err(_) => 1,
-            });
-        }
-        return result;
+        return on_mpi_ranks(threads, f);
     }
     run::pool(threads)?.install(|| f(Rc::new(Alone)))
+}
+
+/// [`on_ranks`] for a process that mpirun started (`launched_by_mpirun`).
+#[cfg(feature = "mpi")]
+pub(crate) fn on_mpi_ranks<T: Send>(
+    threads: Option<usize>,
+    f: impl FnOnce(Rc<dyn Comm>) -> anyhow::Result<T> + Send,
+) -> anyhow::Result<T> {
+    if threads == Some(0) {
+        anyhow::bail!("--threads must be at least 1");
+    }
+    let n = threads.unwrap_or(
+        (std::thread::available_parallelism().map_or(1, |n| n.get())
+            / sanding::domain::mpi::local_ranks())
+        .max(1),
+    );
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(n).build()?;
+    // MPI is initialised and called on the one worker that runs this closure
+    // (MPI_THREAD_FUNNELED), and finalised there when the communicator goes.
+    let (rank, result) = pool.install(|| match sanding::domain::mpi::MpiComm::init() {
+        Ok(c) => {
+            let comm: Rc<dyn Comm> = Rc::new(c);
+            (comm.rank(), f(comm))
+        }
+        Err(e) => (0, Err(anyhow::Error::msg(e))),
+    });
+    if rank != 0 {
+        std::process::exit(match &result {
+            Ok(_) => 0,
+            Err(e) if is_stop(e) => crate::STOPPED_EXIT,
+            Err(_) => 1,
+        });
+    }
+    result
 }
 
 /// The stop token of this process's run: the first Ctrl-C, SIGTERM or SIGHUP (what batch

@@ -446,14 +446,6 @@ impl Coupled {
         Ok(())
     }
 
-    /// This rank's rank and the number of ranks (0 and 1 unless split).
-    pub fn rank(&self) -> (usize, usize) {
-        match &self.engine {
-            Engine::Whole => (0, 1),
-            Engine::Split { domain, .. } => (domain.rank(), domain.size()),
-        }
-    }
-
     /// The DEM state this process steps: the whole one, or this rank's part.
     fn sim(&self) -> &Simulation {
         match &self.engine {

@@ -312,6 +312,7 @@ impl Domain {
     /// Bonds broken so far over all ranks, in tension, shear and by removal.
     pub fn broken(&self) -> BrokenCounts {
         let mut c = [0i64; 3];
+        // Indexed as `BreakMode` is declared: tension, shear, removal.
         for e in &self.breaks {
             c[e.mode as usize] += 1;
         }
@@ -518,17 +519,13 @@ impl Domain {
         let mut send = vec![Vec::new(); self.size()];
         send[0] = postcard::to_allocvec(&m).expect("serialising samples cannot fail");
         let got = self.comm.all_to_all(&send);
-        if self.rank() != 0 {
-            self.gather();
-            return None;
-        }
+        let full = self.gather()?;
         let mut all = Samples::default();
         for b in &got {
             let m: Samples = postcard::from_bytes(b).expect("samples from a rank of this build");
             all.contacts.extend(m.contacts);
             all.walls.extend(m.walls);
         }
-        let full = self.gather().expect("rank 0 gathers");
         let mut index = IdMap::default();
         index.set(full.particles.id.iter().copied());
         let at = |id: u64| index.get(id).expect("a sampled ball is in the state");

@@ -58,7 +58,7 @@ impl MeasureSet {
                 |(cand, inside), &k| count_one(&self.spheres()[k], &v, &index, cand, inside),
             )
             .collect();
-        share(self.spheres().len(), &mine, out, comm)
+        share(self.spheres().len(), out, comm)
     }
 
     /// [`MeasureSet::evaluate`] without contact samples (counts, porosity, velocity
@@ -80,7 +80,7 @@ impl MeasureSet {
                 },
             )
             .collect();
-        share(self.spheres().len(), &mine, out, comm)
+        share(self.spheres().len(), out, comm)
     }
 
     /// The spheres this rank evaluates.
@@ -150,13 +150,9 @@ impl MeasureSet {
     }
 }
 
-/// Every sphere's result on every rank, from the results of the spheres `mine` here.
-fn share<T: Serialize + DeserializeOwned>(
-    n: usize,
-    mine: &[usize],
-    out: Vec<T>,
-    comm: &dyn Comm,
-) -> Vec<T> {
+/// Every sphere's result on every rank, from this rank's results for its own spheres
+/// ([`MeasureSet::mine`], in order).
+fn share<T: Serialize + DeserializeOwned>(n: usize, out: Vec<T>, comm: &dyn Comm) -> Vec<T> {
     let bytes = encode(&out);
     let got = comm.all_to_all(&vec![bytes; comm.size()]);
     let mut slots: Vec<Option<T>> = (0..n).map(|_| None).collect();
@@ -167,7 +163,6 @@ fn share<T: Serialize + DeserializeOwned>(
             slots[k] = Some(x);
         }
     }
-    let _ = mine;
     slots
         .into_iter()
         .map(|x| x.expect("every sphere is evaluated by one rank"))

@@ -490,24 +490,19 @@ fn drive(
 
     if !scn.flow.enabled {
         // Dry run: the specimen after drilling and the pre-flow stage, on rank 0.
-        let done = if root {
-            (|| {
-                let mut spec = spec;
-                if !rec.preparation_done {
-                    spec.sim.run(scn.loading.preflow_steps)?;
-                    rec.preparation_done = true;
-                }
-                let ring = measure_rings(&spec, scn, None, &mut rec);
-                write_tables(scn, dir, &spec, None, &rec)?;
-                let wall = wall0 + t0.elapsed().as_secs_f64();
-                let summary = summary(scn, &spec, None, &rec, wall, ring.as_ref());
-                finish(scn, dir, &summary, &log)?;
-                Ok(summary)
-            })()
-        } else {
-            Err(RunError::Refused(String::new()))
-        };
-        return share_summary(&**comm, done);
+        return from_root_summary(&**comm, || {
+            let mut spec = spec;
+            if !rec.preparation_done {
+                spec.sim.run(scn.loading.preflow_steps)?;
+                rec.preparation_done = true;
+            }
+            let ring = measure_rings(&spec, scn, None, &mut rec);
+            write_tables(scn, dir, &spec, None, &rec)?;
+            let wall = wall0 + t0.elapsed().as_secs_f64();
+            let summary = summary(scn, &spec, None, &rec, wall, ring.as_ref());
+            finish(scn, dir, &summary, &log)?;
+            Ok(summary)
+        });
     }
 
     let mut c = match coupling {
@@ -530,12 +525,15 @@ fn drive(
     result
 }
 
-/// Rank 0's summary on every rank (the others pass any error, which is ignored).
-fn share_summary(comm: &dyn Comm, r: Result<RunSummary, RunError>) -> Result<RunSummary, RunError> {
+/// Rank 0's `make()`, a run's summary, on every rank ([`from_root`]).
+fn from_root_summary(
+    comm: &dyn Comm,
+    make: impl FnOnce() -> Result<RunSummary, RunError>,
+) -> Result<RunSummary, RunError> {
     if comm.size() == 1 {
-        return r;
+        return make();
     }
-    let bytes = from_root(comm, || r.map(|s| s.to_json().into_bytes()))?;
+    let bytes = from_root(comm, || make().map(|s| s.to_json().into_bytes()))?;
     serde_json::from_slice(&bytes)
         .map_err(|e| RunError::Remote(format!("rank 0's summary does not parse: {e}")))
 }
@@ -653,7 +651,7 @@ fn flow(
     if let Some(b) = &log.bar {
         b.finish();
     }
-    let done = if root {
+    from_root_summary(&**comm, || {
         let summary = summary(
             scn,
             &c.spec,
@@ -663,10 +661,7 @@ fn flow(
             last_ring.as_ref(),
         );
         finish(scn, dir, &summary, log).map(|()| summary)
-    } else {
-        Err(RunError::Refused(String::new()))
-    };
-    share_summary(&**comm, done)
+    })
 }
 
 fn summary(
