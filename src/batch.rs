@@ -24,6 +24,7 @@
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+use std::rc::Rc;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 use std::time::Instant;
@@ -31,12 +32,12 @@ use std::time::Instant;
 use serde::Deserialize;
 
 use crate::cancel::Cancel;
-use crate::domain::comm::Comm;
+use crate::domain::comm::{Alone, Comm};
 use crate::fsutil::write_atomic;
 use crate::run_folder::RunFolder;
 use crate::scenario::checkpoint;
 use crate::scenario::presets::preset;
-use crate::scenario::run::{resume, run, RunError, RunOptions};
+use crate::scenario::run::{resume_on, run_on, RunError, RunOptions};
 use crate::scenario::{value_label, Scenario, ScenarioError};
 
 /// Errors of a batch.
@@ -209,6 +210,9 @@ pub struct BatchOptions {
     pub cancel: Cancel,
     /// Quiet runs.
     pub quiet: bool,
+    /// Under MPI, ranks per run: ranks 1 to N − 1 in groups of this many consecutive
+    /// ranks, each group running its runs split over its ranks (0 or 1: a rank per run).
+    pub ranks_per_run: usize,
 }
 
 /// Where a run of the batch stands.
@@ -368,6 +372,25 @@ fn run_one(
     k: usize,
     before: &Status,
 ) -> (Status, f64) {
+    run_one_on(
+        batch,
+        out,
+        opts,
+        k,
+        before,
+        &(Rc::new(Alone) as Rc<dyn Comm>),
+    )
+}
+
+/// Run `k` of the batch on the ranks of `comm` (every rank of it calls this).
+fn run_one_on(
+    batch: &Batch,
+    out: &Path,
+    opts: &BatchOptions,
+    k: usize,
+    before: &Status,
+    comm: &Rc<dyn Comm>,
+) -> (Status, f64) {
     let r = &batch.runs[k];
     let dir = out.join(&r.folder);
     let ro = RunOptions {
@@ -378,8 +401,8 @@ fn run_one(
     };
     let t = Instant::now();
     let result = match before {
-        Status::Interrupted => resume(&dir, &ro),
-        _ => run(&r.scenario, &dir, &ro),
+        Status::Interrupted => resume_on(&dir, &ro, comm),
+        _ => run_on(&r.scenario, &dir, &ro, comm),
     };
     let st = match result {
         Ok(_) => Status::Finished,
@@ -398,7 +421,8 @@ const NONE_LEFT: u64 = u64::MAX;
 /// [`run_batch`] over the ranks of `comm` (`mpirun -np N sanding batch`, docs/batch.md):
 /// rank 0 serves the runs not yet finished, in order, one at a time, to ranks 1 to N − 1
 /// as each asks for its next; each run goes on its rank alone, with that rank's threads
-/// (`opts.jobs` is not used). Results are those of `--jobs 1`. Every rank must see the
+/// (`opts.jobs` is not used), or with `opts.ranks_per_run` = K on a group of K consecutive
+/// ranks, split over them. Results are those of `--jobs 1`. Every rank must see the
 /// batch's folder (one file system). Rank 0 writes `batch.csv` and returns every run's
 /// status; with one rank this is [`run_batch`].
 pub fn run_batch_on(
@@ -410,11 +434,26 @@ pub fn run_batch_on(
     if comm.size() == 1 {
         return run_batch(batch, out, opts);
     }
+    let refuse = |message: String| BatchError::Manifest {
+        path: out.display().to_string(),
+        message,
+    };
     if opts.only.is_some() {
-        return Err(BatchError::Manifest {
-            path: out.display().to_string(),
-            message: "--only runs one run: start it without mpirun".into(),
-        });
+        return Err(refuse(
+            "--only runs one run: start it without mpirun".into(),
+        ));
+    }
+    let (me, workers, per) = (comm.rank(), comm.size() - 1, opts.ranks_per_run.max(1));
+    if workers % per != 0 {
+        let fits: Vec<String> = (1..=workers)
+            .filter(|g| workers % g == 0)
+            .map(|g| g.to_string())
+            .collect();
+        return Err(refuse(format!(
+            "--ranks-per-run {per} must divide the {workers} ranks besides rank 0 \
+             (with these ranks: {})",
+            fits.join(", ")
+        )));
     }
     let io = |source| BatchError::Io {
         path: out.display().to_string(),
@@ -426,12 +465,15 @@ pub fn run_batch_on(
         .iter()
         .map(|r| folder_status(&out.join(&r.folder)))
         .collect();
+    // Rank 0 alone, then the groups of `per` ranks in rank order.
+    let group = comm.split(if me == 0 { 0 } else { 1 + (me - 1) / per });
+    let leader = me != 0 && group.rank() == 0;
     let mut mine: Vec<(usize, Status, f64)> = Vec::new();
-    if comm.rank() == 0 {
+    if me == 0 {
         let todo: Vec<usize> = (0..status.len())
             .filter(|&k| status[k] != Status::Finished)
             .collect();
-        let (mut next, mut working) = (0, comm.size() - 1);
+        let (mut next, mut working) = (0, workers / per);
         while working > 0 {
             let (from, ask) = comm.recv_u64();
             if ask == STOPPING || next == todo.len() || opts.cancel.is_requested() {
@@ -444,19 +486,26 @@ pub fn run_batch_on(
         }
     } else {
         loop {
-            let ask = if opts.cancel.is_requested() {
-                STOPPING
-            } else {
-                NEXT
-            };
-            comm.send_u64(0, ask);
-            let (_, k) = comm.recv_u64();
+            // A stop requested on any rank of the group stops the group.
+            let mut stop = [opts.cancel.is_requested() as i64];
+            group.sum_i64(&mut stop);
+            let mut k = Vec::new();
+            if leader {
+                comm.send_u64(0, if stop[0] > 0 { STOPPING } else { NEXT });
+                k = comm.recv_u64().1.to_le_bytes().to_vec();
+            }
+            group.broadcast(0, &mut k);
+            let k = u64::from_le_bytes(k[..8].try_into().unwrap());
             if k == NONE_LEFT {
                 break;
             }
             let k = k as usize;
-            let (st, wall) = run_one(batch, out, opts, k, &status[k]);
-            mine.push((k, st, wall));
+            let (st, wall) = run_one_on(batch, out, opts, k, &status[k], &group);
+            if leader {
+                mine.push((k, st, wall));
+            } else {
+                status[k] = st;
+            }
         }
     }
     // Every rank's outcomes to rank 0.
@@ -464,7 +513,7 @@ pub fn run_batch_on(
     send[0] = postcard::to_allocvec(&mine).expect("outcomes serialise");
     let got = comm.all_to_all(&send);
     let mut walls = vec![None; batch.runs.len()];
-    if comm.rank() != 0 {
+    if me != 0 {
         for (k, st, _) in mine {
             status[k] = st;
         }

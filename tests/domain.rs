@@ -65,14 +65,28 @@ fn any_number_of_ranks_steps_bitwise_as_one_process() {
         );
         for ranks in 1..=4 {
             let b = base.clone();
-            let (full, ghosts, contacts, bonds) = on_ranks(ranks, move |comm| {
+            let (full, ghosts, contacts, bonds, ratio) = on_ranks(ranks, move |comm| {
                 let mut d = Domain::distribute(b.clone(), comm).unwrap();
                 d.run(STEPS).unwrap();
                 let (ghosts, contacts, bonds) =
                     (d.ghost_count(), d.contact_count(), d.intact_bond_count());
-                d.gather().map(|s| (s, ghosts, contacts, bonds))
+                let ratio = d.equilibrium_ratio();
+                d.gather().map(|s| (s, ghosts, contacts, bonds, ratio))
             });
             assert_eq!(full.state_hash(), want, "bonded {bonded}, {ranks} ranks");
+            // The ratio compaction stops on, from each rank's exact sums: bit for bit.
+            let one = alone.equilibrium_ratio();
+            assert!(one.mean > 0.0 && one.mean.is_finite(), "{one:?}");
+            assert_eq!(
+                ratio.mean.to_bits(),
+                one.mean.to_bits(),
+                "{ranks} ranks: mean ratio"
+            );
+            assert_eq!(
+                ratio.max.to_bits(),
+                one.max.to_bits(),
+                "{ranks} ranks: max ratio"
+            );
             assert_eq!(
                 full.breaks(),
                 alone.breaks(),
@@ -265,4 +279,62 @@ fn the_time_step_over_ranks_is_that_of_one_process() {
         );
         assert_eq!(full.state_hash(), want, "{ranks} ranks: state");
     }
+}
+
+/// The specimen stages on ranks ([`sanding::specimen::ranks`]): generation with its pilot
+/// search for the friction, seating, bonding, compaction by servo walls and drilling on 2
+/// ranks give one process's specimen, state and stage log (steps, porosity, coordination,
+/// ratios, wall stresses) alike. (tests/run_ranks.rs prepares on 3 ranks too.)
+#[test]
+fn a_specimen_prepared_on_ranks_is_one_process_s() {
+    use sanding::scenario::Scenario;
+    use sanding::specimen::{self, Specimen};
+    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/scenarios/tiny.toml");
+    let mut scn = Scenario::from_toml(&std::fs::read_to_string(p).unwrap()).unwrap();
+    scn.specimen.generation_friction = None;
+    let mut g = scn.generation();
+    // Wide, so that the search ends after its first two pilots.
+    g.porosity_tolerance = 0.05;
+    let prepare = move |comm: &Rc<dyn Comm>| -> Specimen {
+        let mut spec = specimen::generate_on(&g, comm).unwrap();
+        specimen::bond(&mut spec, &scn.bonding()).unwrap();
+        let l = &scn.loading;
+        specimen::load_on(
+            &mut spec,
+            &scn.loading(),
+            l.servo_speed_m_s,
+            &scn.criterion(),
+            comm,
+        )
+        .unwrap();
+        specimen::drill_on(&mut spec, &scn.drilling(), comm).unwrap();
+        spec
+    };
+    let alone: Rc<dyn Comm> = Rc::new(sanding::domain::comm::Alone);
+    let one = prepare(&alone);
+    let log = |s: &Specimen| -> Vec<(String, u64, String)> {
+        s.log
+            .iter()
+            .map(|r| (r.stage.clone(), r.steps, r.detail.clone()))
+            .collect()
+    };
+    // What the comparison covers: pilots ran, bonds were made and the hole was drilled.
+    let want = log(&one);
+    assert!(want[0].2.contains("pilots"), "{want:?}");
+    assert!(want.iter().any(|r| r.0 == "bonding") && want.iter().any(|r| r.0 == "drilling"));
+    let split = on_ranks(2, move |comm| {
+        let s = prepare(&comm);
+        (comm.rank() == 0).then(|| (s.sim.state_hash(), log(&s)))
+    });
+    assert_eq!(split.0, one.sim.state_hash(), "the prepared state");
+    // The pilot search's seconds aside ("…, 12.3 s)"), the log is the same.
+    let strip = |v: Vec<(String, u64, String)>| -> Vec<(String, u64, String)> {
+        v.into_iter()
+            .map(|(stage, steps, d)| match d.rfind(", ") {
+                Some(k) if d.ends_with(" s)") => (stage, steps, d[..k].to_string()),
+                _ => (stage, steps, d),
+            })
+            .collect()
+    };
+    assert_eq!(strip(split.1), strip(want), "the stage log");
 }

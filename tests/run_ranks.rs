@@ -1,5 +1,5 @@
-//! Whole runs split between ranks: `run_on` and `resume_on` on 2 and 3 ranks write every
-//! output byte for byte as one process does, and a run stopped on 3 ranks resumes on 2 as
+//! Whole runs split between ranks: `run_on` and `resume_on` on 2 and 3 ranks prepare the
+//! same specimen and write every output byte for byte as one process does, and a run stopped on 3 ranks resumes on 2 as
 //! the uninterrupted run. The ranks run as threads ([`ThreadComm`]), so no MPI is needed;
 //! `.ci/mpi-check` runs the same comparison under mpirun.
 
@@ -114,6 +114,30 @@ fn outputs(dir: &Path) -> Vec<(String, Vec<u8>)> {
     out
 }
 
+/// specimen.log without its seconds (stage, steps and what the stage reports).
+fn stages(dir: &Path) -> Vec<String> {
+    let log = std::fs::read_to_string(dir.join("specimen.log")).unwrap();
+    assert!(log.lines().count() >= 4, "{log}");
+    log.lines()
+        .map(|l| {
+            let c: Vec<&str> = l.split('\t').collect();
+            assert_eq!(c.len(), 4, "{l}");
+            format!("{}\t{}\t{}", c[0], c[1], c[3])
+        })
+        .collect()
+}
+
+/// The one specimen the cache folder holds.
+fn cached_specimen(cache: &Path) -> sanding::specimen::Specimen {
+    let specs: Vec<PathBuf> = std::fs::read_dir(cache)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "spec"))
+        .collect();
+    assert_eq!(specs.len(), 1, "{specs:?}");
+    sanding::specimen::Specimen::load(&specs[0]).unwrap()
+}
+
 fn assert_same(a: &Path, b: &Path) {
     let (x, y) = (outputs(a), outputs(b));
     let names = |v: &[(String, Vec<u8>)]| v.iter().map(|f| f.0.clone()).collect::<Vec<_>>();
@@ -144,10 +168,25 @@ fn a_run_on_two_or_three_ranks_writes_what_one_process_writes() {
     // The comparison means something: grains were produced and bonds broke.
     assert!(produced.lines().count() > 1, "no grain produced");
     assert!(breaks.lines().count() > 1, "no bond broke");
+    let one = cached_specimen(&cache);
     for ranks in [2, 3] {
+        // Each with its own cache: the specimen is prepared on the ranks, every stage split.
         let out = dir.join(format!("r{ranks}"));
-        run(ranks, &out, &cache, Stop::Never).unwrap();
+        let own = dir.join(format!("cache{ranks}"));
+        run(ranks, &out, &own, Stop::Never).unwrap();
         assert_same(&dir.join("r1"), &out);
+        assert_eq!(
+            stages(&dir.join("r1")),
+            stages(&out),
+            "specimen.log on {ranks} ranks"
+        );
+        let split = cached_specimen(&own);
+        assert_eq!(
+            one.sim.state_hash(),
+            split.sim.state_hash(),
+            "{ranks} ranks"
+        );
+        assert_eq!(one.log.len(), split.log.len());
     }
     // Stopped on 3 ranks after 2 iterations, resumed on 2: the uninterrupted run.
     let out = dir.join("stopped");
@@ -185,8 +224,8 @@ fn an_error_on_rank_zero_stops_every_rank() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
-/// A batch on 3 ranks (rank 0 serving runs to ranks 1 and 2) writes the folders and
-/// results of `--jobs 1`. (`.ci/mpi-check` runs four under mpirun.)
+/// A batch on 3 ranks (rank 0 serving runs to ranks 1 and 2, or to the group of both)
+/// writes the folders and results of `--jobs 1`. (`.ci/mpi-check` runs four under mpirun.)
 #[test]
 fn a_batch_over_ranks_writes_what_one_job_writes() {
     use sanding::batch::{run_batch, run_batch_on, Batch, BatchOptions, Status};
@@ -212,27 +251,49 @@ fn a_batch_over_ranks_writes_what_one_job_writes() {
     };
     let one = run_batch(&batch, &dir.join("one"), &opts).unwrap();
     assert!(one.iter().all(|s| *s == Status::Finished), "{one:?}");
-    let (m2, out) = (m.clone(), dir.join("ranks"));
-    on_ranks(3, move |comm| {
+    // On 3 ranks: a run per rank (ranks 1 and 2), then a run per group of two (ranks 1-2).
+    for (per, name) in [(1, "ranks"), (2, "groups")] {
+        let (m2, out) = (m.clone(), dir.join(name));
+        on_ranks(3, move |comm| {
+            let batch = Batch::from_file(&m2).unwrap();
+            let opts = BatchOptions {
+                jobs: 1,
+                quiet: true,
+                ranks_per_run: per,
+                ..BatchOptions::default()
+            };
+            let st = run_batch_on(&batch, &out, &opts, &*comm).map_err(|e| e.to_string())?;
+            if comm.rank() == 0 {
+                assert!(st.iter().all(|s| *s == Status::Finished), "{st:?}");
+            }
+            Ok(())
+        })
+        .unwrap();
+        for r in &batch.runs {
+            assert_same(
+                &dir.join("one").join(&r.folder),
+                &dir.join(name).join(&r.folder),
+            );
+        }
+    }
+    // Groups that do not divide the ranks besides rank 0 are refused on every rank.
+    let m2 = m.clone();
+    let out = dir.join("refused");
+    let err = on_ranks(4, move |comm| {
         let batch = Batch::from_file(&m2).unwrap();
         let opts = BatchOptions {
-            jobs: 1,
-            quiet: true,
+            ranks_per_run: 2,
             ..BatchOptions::default()
         };
-        let st = run_batch_on(&batch, &out, &opts, &*comm).map_err(|e| e.to_string())?;
-        if comm.rank() == 0 {
-            assert!(st.iter().all(|s| *s == Status::Finished), "{st:?}");
-        }
-        Ok(())
+        run_batch_on(&batch, &out, &opts, &*comm)
+            .map(|_| ())
+            .map_err(|e| e.to_string())
     })
-    .unwrap();
-    for r in &batch.runs {
-        assert_same(
-            &dir.join("one").join(&r.folder),
-            &dir.join("ranks").join(&r.folder),
-        );
-    }
+    .unwrap_err();
+    assert!(
+        err.contains("--ranks-per-run 2 must divide the 3 ranks"),
+        "{err}"
+    );
     // batch.csv alike but for the wall times (column `wall_time_s`).
     let table = |d: &str| {
         let t = std::fs::read_to_string(dir.join(d).join("batch.csv")).unwrap();
@@ -253,5 +314,6 @@ fn a_batch_over_ranks_writes_what_one_job_writes() {
             .collect::<Vec<_>>()
     };
     assert_eq!(table("one"), table("ranks"));
+    assert_eq!(table("one"), table("groups"));
     std::fs::remove_dir_all(&dir).unwrap();
 }

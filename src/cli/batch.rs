@@ -25,6 +25,9 @@ use sanding::batch::{write_status, Batch, BatchOptions, Status};
 /// folder, each override, seed, status, wall time, produced mass and count, bonds broken,
 /// failed-zone depth and breakout azimuth.
 ///
+/// Under mpirun, rank 0 serves the runs to the other ranks, one run per rank or, with
+/// --ranks-per-run K, per group of K ranks (docs/mpi.md).
+///
 /// On a cluster, one run per task of a Slurm job array (docs/batch.md):
 /// `sbatch --array=0-N ... sanding batch MANIFEST --out OUT --only $SLURM_ARRAY_TASK_ID`,
 /// then `sanding batch MANIFEST --out OUT --status` writes batch.csv.
@@ -53,6 +56,11 @@ pub struct BatchArgs {
     /// No progress output from the runs.
     #[arg(long)]
     quiet: bool,
+    /// Under mpirun: ranks per run. Ranks 1 to N-1 form groups of K consecutive ranks (K
+    /// must divide N-1), and each group runs its runs split over its ranks (docs/mpi.md).
+    /// Default: each run on one rank.
+    #[arg(long, value_name = "K", default_value_t = 1)]
+    ranks_per_run: usize,
 }
 
 pub fn run(a: BatchArgs) -> anyhow::Result<()> {
@@ -61,6 +69,9 @@ pub fn run(a: BatchArgs) -> anyhow::Result<()> {
     }
     if a.threads == Some(0) {
         bail!("--threads must be at least 1");
+    }
+    if a.ranks_per_run == 0 {
+        bail!("--ranks-per-run must be at least 1");
     }
     let batch = Batch::from_file(&a.manifest)?;
     let out = a.out.clone().unwrap_or_else(|| {
@@ -94,6 +105,7 @@ pub fn run(a: BatchArgs) -> anyhow::Result<()> {
             only: a.only,
             cancel: super::stop_token(),
             quiet: a.quiet,
+            ranks_per_run: a.ranks_per_run,
         };
         // Under mpirun, rank 0 serves the runs to the other ranks (docs/batch.md).
         super::on_ranks(a.threads, |comm| {

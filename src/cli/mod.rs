@@ -56,6 +56,10 @@ pub(crate) fn on_mpi_ranks<T: Send>(
     let (rank, result) = pool.install(|| match sanding::domain::mpi::MpiComm::init() {
         Ok(c) => {
             let comm: Rc<dyn Comm> = Rc::new(c);
+            if comm.rank() != 0 {
+                // Every rank takes part in the specimen's stages; rank 0 reports them.
+                std::env::set_var("SANDING_QUIET", "1");
+            }
             (comm.rank(), f(comm))
         }
         Err(e) => (0, Err(anyhow::Error::msg(e))),

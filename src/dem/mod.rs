@@ -45,6 +45,7 @@ mod watch;
 pub use bond::{Bond, BondState, BreakEvent, BreakMode, BrokenCounts};
 pub use params::{BallMaterial, BondMaterial, DemParams, Stiffness};
 pub use particles::Particles;
+pub(crate) use samples::EquilibriumSums;
 pub use samples::{ContactSample, EquilibriumRatio, WallContactSample};
 pub use sim::Simulation;
 pub use state::FORMAT_VERSION;

@@ -18,6 +18,35 @@ pub struct EquilibriumRatio {
     pub max: f64,
 }
 
+/// The parts of an [`EquilibriumRatio`]: exact sums, so that they add up over ranks to
+/// the whole state's, bit for bit.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct EquilibriumSums {
+    pub balls: u64,
+    pub unbalanced: ExactSum,
+    pub max_unbalanced: f64,
+    pub contact: ExactSum,
+    pub contacts: u64,
+}
+
+impl EquilibriumSums {
+    pub fn ratio(&self) -> EquilibriumRatio {
+        let (sum_u, sum_c) = (self.unbalanced.value(), self.contact.value());
+        let max_u = self.max_unbalanced;
+        if self.contacts == 0 || sum_c == 0.0 {
+            return EquilibriumRatio {
+                mean: if sum_u == 0.0 { 0.0 } else { f64::INFINITY },
+                max: if max_u == 0.0 { 0.0 } else { f64::INFINITY },
+            };
+        }
+        let mean_c = sum_c / self.contacts as f64;
+        EquilibriumRatio {
+            mean: sum_u / self.balls.max(1) as f64 / mean_c,
+            max: max_u / mean_c,
+        }
+    }
+}
+
 /// One ball–ball contact or bond as seen by measurement: total (linear + bond) force.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ContactSample {
@@ -70,43 +99,54 @@ impl Simulation {
     /// Mean and maximum unbalanced force over the mean contact force (docs/physics.md §4.3), from the
     /// last step's forces.
     pub fn equilibrium_ratio(&self) -> EquilibriumRatio {
+        self.equilibrium_sums().ratio()
+    }
+
+    /// The sums [`Simulation::equilibrium_ratio`] is made of, over the owned balls and the
+    /// pairs, bonds and wall contacts this state counts (a pair or bond by the holder of its
+    /// lower-id ball), so that a split state's parts add up to the whole.
+    pub(crate) fn equilibrium_sums(&self) -> EquilibriumSums {
         let p = &self.particles;
-        let n = p.len().max(1) as f64;
+        let n = self.owned();
         // Exact sums: compaction stops on this ratio, so it must not depend on memory order.
-        let (mut sum_u, mut max_u) = (ExactSum::new(), 0.0f64);
-        for f in &p.force {
+        let mut s = EquilibriumSums {
+            balls: n as u64,
+            ..EquilibriumSums::default()
+        };
+        for f in &p.force[..n] {
             let l = f.length();
-            sum_u.add(l);
-            max_u = max_u.max(l);
+            s.unbalanced.add(l);
+            s.max_unbalanced = s.max_unbalanced.max(l);
         }
-        let (mut sum_c, mut nc) = (ExactSum::new(), 0usize);
-        for o in self.scratch.pair_out.iter().chain(&self.scratch.bond_out) {
-            let l = o.f.length();
+        let lower = |a: u32, b: u32| {
+            if p.id[a as usize] < p.id[b as usize] {
+                a
+            } else {
+                b
+            }
+        };
+        let mut contact = |l: f64| {
             if l > 0.0 {
-                sum_c.add(l);
-                nc += 1;
+                s.contact.add(l);
+                s.contacts += 1;
+            }
+        };
+        for (q, o) in self.pairs.iter().zip(&self.scratch.pair_out) {
+            if (lower(q.a, q.b) as usize) < n {
+                contact(o.f.length());
+            }
+        }
+        for (b, o) in self.bonds.iter().zip(&self.scratch.bond_out) {
+            if (lower(b.a, b.b) as usize) < n {
+                contact(o.f.length());
             }
         }
         for w in &self.walls {
             for &f in &w.cand_force {
-                if f > 0.0 {
-                    sum_c.add(f);
-                    nc += 1;
-                }
+                contact(f);
             }
         }
-        let (sum_u, sum_c) = (sum_u.value(), sum_c.value());
-        if nc == 0 || sum_c == 0.0 {
-            return EquilibriumRatio {
-                mean: if sum_u == 0.0 { 0.0 } else { f64::INFINITY },
-                max: if max_u == 0.0 { 0.0 } else { f64::INFINITY },
-            };
-        }
-        let mean_c = sum_c / nc as f64;
-        EquilibriumRatio {
-            mean: sum_u / n / mean_c,
-            max: max_u / mean_c,
-        }
+        s
     }
 
     /// Ball–ball contacts and bonds with their total force from the last step: one sample

@@ -6,6 +6,7 @@
 //! Every call is collective: all ranks make it, in the same order.
 
 use std::collections::VecDeque;
+use std::rc::Rc;
 use std::sync::{Arc, Barrier, Condvar, Mutex};
 
 use glam::DVec3;
@@ -42,6 +43,9 @@ pub trait Comm {
     /// Waits for a value sent here by [`Comm::send_u64`] from any rank; returns the sender
     /// and the value.
     fn recv_u64(&self) -> (usize, u64);
+    /// The communicator of the ranks that give the same `color`, ranked in the order of
+    /// their ranks here (`MPI_Comm_split`): a batch's group of ranks for one run.
+    fn split(&self, color: usize) -> Rc<dyn Comm>;
 }
 
 /// The sum over the ranks of each rank's exact accumulator, exactly (its words added as
@@ -88,6 +92,9 @@ impl Comm for Alone {
     fn recv_u64(&self) -> (usize, u64) {
         panic!("one process has no other rank to receive from");
     }
+    fn split(&self, _: usize) -> Rc<dyn Comm> {
+        Rc::new(Alone)
+    }
 }
 
 /// Ranks as threads of one process, for tests: each thread holds one `ThreadComm` of a
@@ -106,19 +113,28 @@ struct Shared {
     /// Point-to-point values waiting for each rank: (sender, value).
     post: Mutex<Vec<VecDeque<(usize, u64)>>>,
     posted: Condvar,
+    /// A group being split off, left by its lowest rank (`split`) for the others to take.
+    split_off: Mutex<Vec<Option<Arc<Shared>>>>,
+}
+
+impl Shared {
+    fn new(size: usize) -> Shared {
+        Shared {
+            size,
+            barrier: Barrier::new(size),
+            mail: Mutex::new(vec![Vec::new(); size * size]),
+            post: Mutex::new(vec![VecDeque::new(); size]),
+            posted: Condvar::new(),
+            split_off: Mutex::new(vec![None; size]),
+        }
+    }
 }
 
 impl ThreadComm {
     /// A group of `size` ranks; give element `r` to the thread of rank `r`.
     pub fn group(size: usize) -> Vec<ThreadComm> {
         assert!(size > 0, "a group needs at least one rank");
-        let shared = Arc::new(Shared {
-            size,
-            barrier: Barrier::new(size),
-            mail: Mutex::new(vec![Vec::new(); size * size]),
-            post: Mutex::new(vec![VecDeque::new(); size]),
-            posted: Condvar::new(),
-        });
+        let shared = Arc::new(Shared::new(size));
         (0..size)
             .map(|rank| ThreadComm {
                 rank,
@@ -228,5 +244,32 @@ impl Comm for ThreadComm {
             }
             post = self.shared.posted.wait(post).unwrap();
         }
+    }
+    fn split(&self, color: usize) -> Rc<dyn Comm> {
+        let n = self.shared.size;
+        let colors: Vec<u64> = self
+            .all_to_all(&vec![(color as u64).to_le_bytes().to_vec(); n])
+            .iter()
+            .map(|b| u64::from_le_bytes(b[..8].try_into().unwrap()))
+            .collect();
+        let members: Vec<usize> = (0..n).filter(|&r| colors[r] == color as u64).collect();
+        let lowest = members[0];
+        if self.rank == lowest {
+            self.shared.split_off.lock().unwrap()[lowest] =
+                Some(Arc::new(Shared::new(members.len())));
+        }
+        self.shared.barrier.wait();
+        let shared = self.shared.split_off.lock().unwrap()[lowest]
+            .clone()
+            .expect("the group's lowest rank made it");
+        // Every member has its copy before the lowest rank clears the slot.
+        self.shared.barrier.wait();
+        if self.rank == lowest {
+            self.shared.split_off.lock().unwrap()[lowest] = None;
+        }
+        Rc::new(ThreadComm {
+            rank: members.iter().position(|&r| r == self.rank).unwrap(),
+            shared,
+        })
     }
 }

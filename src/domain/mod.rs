@@ -36,6 +36,7 @@ use crate::dem::{
     Bond, BondState, BreakEvent, BreakMode, BrokenCounts, DemError, Simulation, Wall, WallSums,
 };
 use crate::dem::{ContactSample, Outputs, Particles, StepReduce, WallContactSample};
+use crate::dem::{EquilibriumRatio, EquilibriumSums};
 use crate::exact::{ExactSum, WORDS};
 use comm::{global_box, sum_exact, Comm};
 use decompose::{bisect, count_below, owner, Region};
@@ -479,6 +480,34 @@ impl Domain {
         full.watch = Default::default();
         full.ensure_lists(Outputs::Zero);
         Some(full)
+    }
+
+    /// [`Domain::gather`] on every rank: rank 0's gathered state, sent to all.
+    pub fn gather_everywhere(&self) -> Result<Simulation, DemError> {
+        let mut bytes = self.gather().map(|s| s.to_bytes()).unwrap_or_default();
+        self.comm.broadcast(0, &mut bytes);
+        Simulation::from_bytes(&bytes)
+    }
+
+    /// The equilibrium ratio of the whole state ([`Simulation::equilibrium_ratio`]): each
+    /// rank's exact sums added as integers, so it is one process's bit for bit.
+    pub fn equilibrium_ratio(&self) -> EquilibriumRatio {
+        let mine = self.sim.equilibrium_sums();
+        let mut w = Vec::with_capacity(2 * WORDS + 2);
+        w.extend_from_slice(&mine.unbalanced.to_words());
+        w.extend_from_slice(&mine.contact.to_words());
+        w.extend_from_slice(&[mine.balls as i64, mine.contacts as i64]);
+        self.comm.sum_i64(&mut w);
+        let words =
+            |k: usize| ExactSum::from_words(w[k * WORDS..(k + 1) * WORDS].try_into().unwrap());
+        EquilibriumSums {
+            balls: w[2 * WORDS] as u64,
+            unbalanced: words(0),
+            max_unbalanced: self.max(mine.max_unbalanced),
+            contact: words(1),
+            contacts: w[2 * WORDS + 1] as u64,
+        }
+        .ratio()
     }
 
     /// [`Domain::gather`], with the last step's force samples of the whole state

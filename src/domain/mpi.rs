@@ -10,6 +10,10 @@ use mpi::topology::SimpleCommunicator;
 use mpi::traits::*;
 use mpi::{Count, Threading};
 
+use std::rc::Rc;
+
+use mpi::topology::Color;
+
 use super::comm::Comm;
 
 /// Whether this process was started by `mpirun`/`mpiexec` (OpenMPI, MPICH, PMIx or Slurm's
@@ -37,11 +41,12 @@ pub fn local_ranks() -> usize {
     .unwrap_or(1)
 }
 
-/// `MPI_COMM_WORLD`. MPI is finalised when it is dropped; it can be initialised only once
-/// per process.
+/// `MPI_COMM_WORLD`, or a communicator split from it ([`Comm::split`]). MPI is finalised
+/// when the world's is dropped; it can be initialised only once per process.
 pub struct MpiComm {
     world: SimpleCommunicator,
-    _universe: Universe,
+    /// The world's only; a split communicator must be dropped before it.
+    _universe: Option<Universe>,
     ints: RefCell<Vec<i64>>,
     floats: RefCell<Vec<f64>>,
     counts: RefCell<[Vec<Count>; 4]>,
@@ -59,7 +64,7 @@ impl MpiComm {
         }
         Ok(MpiComm {
             world: universe.world(),
-            _universe: universe,
+            _universe: Some(universe),
             ints: RefCell::default(),
             floats: RefCell::default(),
             counts: RefCell::default(),
@@ -169,5 +174,18 @@ impl Comm for MpiComm {
         }
         let (v, status) = self.world.any_process().receive::<u64>();
         (status.source_rank() as usize, v)
+    }
+    fn split(&self, color: usize) -> Rc<dyn Comm> {
+        let sub = self
+            .world
+            .split_by_color(Color::with_value(color as i32))
+            .expect("every rank gives a colour");
+        Rc::new(MpiComm {
+            world: sub,
+            _universe: None,
+            ints: RefCell::default(),
+            floats: RefCell::default(),
+            counts: RefCell::default(),
+        })
     }
 }

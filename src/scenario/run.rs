@@ -120,9 +120,10 @@ pub fn run(scn: &Scenario, out: &Path, opts: &RunOptions) -> Result<RunSummary, 
 }
 
 /// [`run`] on the ranks of `comm` (docs/mpi.md): every rank calls it with the same
-/// arguments. Rank 0 checks, locks and writes the folder and prepares the specimen; the
-/// flow stage is split between the ranks ([`Coupled::split`]); every output is that of one
-/// process, byte for byte. An error on any rank stops every rank.
+/// arguments. Rank 0 checks, locks and writes the folder; the specimen's preparation
+/// ([`crate::specimen::ranks`]) and the flow stage ([`Coupled::split`]) are split between the
+/// ranks; every output is that of one process, byte for byte. An error on any rank stops
+/// every rank.
 pub fn run_on(
     scn: &Scenario,
     out: &Path,
@@ -405,47 +406,81 @@ pub fn prepare_specimen(
 }
 
 fn prepare(scn: &Scenario, log: &Log, cache: Option<&Path>) -> Result<Specimen, RunError> {
-    if let Some(path) = &scn.specimen.load_from {
-        log.line(&format!("[specimen] loading {path}"));
-        return Ok(Specimen::load(Path::new(path))?);
-    }
-    if let Some(dir) = cache {
-        let t = Instant::now();
-        if let Some(mut spec) = super::cache::lookup(dir, scn) {
-            let (path, _) = super::cache::entry(dir, scn);
-            let prepared: f64 = spec.log.iter().map(|r| r.seconds).sum();
-            log.line(&format!("[specimen] from the cache: {}", path.display()));
-            spec.log.push(specimen::StageRecord {
-                stage: "cache".into(),
-                steps: 0,
-                seconds: t.elapsed().as_secs_f64(),
-                detail: format!(
-                    "loaded from {} (its preparation took {prepared:.1} s)",
-                    path.display()
-                ),
-            });
-            return Ok(spec);
+    prepare_on(scn, log, cache, &(Rc::new(Alone) as Rc<dyn Comm>))
+}
+
+/// [`prepare`] on every rank of `comm`: rank 0 reads a specimen file or the cache and sends
+/// the specimen to all; otherwise every rank takes part in each stage ([`specimen::ranks`])
+/// and rank 0 stores the result in the cache.
+fn prepare_on(
+    scn: &Scenario,
+    log: &Log,
+    cache: Option<&Path>,
+    comm: &Rc<dyn Comm>,
+) -> Result<Specimen, RunError> {
+    let root = comm.rank() == 0;
+    // The specimen file or the cache entry, read on rank 0 (empty: none there).
+    let found = from_root(&**comm, || {
+        if let Some(path) = &scn.specimen.load_from {
+            log.line(&format!("[specimen] loading {path}"));
+            return Ok(Specimen::load(Path::new(path))?.to_bytes());
         }
-        let spec = prepare(scn, log, None)?;
-        super::cache::store(dir, scn, &spec).map_err(io(dir))?;
-        return Ok(spec);
+        let Some(dir) = cache else {
+            return Ok(Vec::new());
+        };
+        let t = Instant::now();
+        let Some(mut spec) = super::cache::lookup(dir, scn) else {
+            return Ok(Vec::new());
+        };
+        let (path, _) = super::cache::entry(dir, scn);
+        let prepared: f64 = spec.log.iter().map(|r| r.seconds).sum();
+        log.line(&format!("[specimen] from the cache: {}", path.display()));
+        spec.log.push(specimen::StageRecord {
+            stage: "cache".into(),
+            steps: 0,
+            seconds: t.elapsed().as_secs_f64(),
+            detail: format!(
+                "loaded from {} (its preparation took {prepared:.1} s)",
+                path.display()
+            ),
+        });
+        Ok(spec.to_bytes())
+    })?;
+    if !found.is_empty() {
+        return Ok(Specimen::from_bytes(&found)?);
     }
-    let mut spec = specimen::generate(&scn.generation())?;
+    let spec = settle(&**comm, prepare_fresh(scn, comm))?;
+    if let Some(dir) = cache {
+        let stored = if root {
+            super::cache::store(dir, scn, &spec).map_err(io(dir))
+        } else {
+            Ok(())
+        };
+        settle(&**comm, stored)?;
+    }
+    Ok(spec)
+}
+
+/// The scenario's specimen generated, bonded, loaded and drilled, every stage's stepping
+/// split over the ranks of `comm`.
+fn prepare_fresh(scn: &Scenario, comm: &Rc<dyn Comm>) -> Result<Specimen, RunError> {
+    let mut spec = specimen::generate_on(&scn.generation(), comm)?;
     let crit = scn.criterion();
     if !scn.specimen.bond_at_target_stress {
         specimen::bond(&mut spec, &scn.bonding())?;
     }
-    specimen::load(
+    specimen::load_on(
         &mut spec,
         &scn.loading(),
         scn.loading.servo_speed_m_s,
         &crit,
+        comm,
     )?;
     if scn.specimen.bond_at_target_stress {
         specimen::bond(&mut spec, &scn.bonding())?;
     }
     if scn.loading.hole_radius_mm > 0.0 {
-        specimen::drill(&mut spec, &scn.drilling())?;
+        specimen::drill_on(&mut spec, &scn.drilling(), comm)?;
     }
     Ok(spec)
 }
@@ -469,13 +504,7 @@ fn drive(
         None => {
             log.line(&format!("[run] {} → {}", scn.run.name, dir.display()));
             let cache = opts.specimen_cache.as_deref();
-            let spec = if comm.size() == 1 {
-                prepare(scn, &log, cache)?
-            } else {
-                // Prepared on rank 0; every rank starts from the same bytes.
-                let bytes = from_root(&**comm, || Ok(prepare(scn, &log, cache)?.to_bytes()))?;
-                Specimen::from_bytes(&bytes)?
-            };
+            let spec = prepare_on(scn, &log, cache, comm)?;
             let p = dir.join("specimen.log");
             let written = if root {
                 write_atomic(&p, specimen_log(&spec).as_bytes()).map_err(io(&p))

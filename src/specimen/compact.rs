@@ -4,8 +4,12 @@ use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
 
+use std::rc::Rc;
+
+use super::ranks::{stepping, Stepper};
 use super::{Shape, Specimen};
-use crate::dem::{DemError, Servo, Simulation};
+use crate::dem::{DemError, Servo};
+use crate::domain::comm::{Alone, Comm};
 
 /// When a quasi-static stage is done (paper §3.2, §4.1; docs/physics.md §4.3).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -48,8 +52,9 @@ pub struct EquilibriumOutcome {
 
 /// Cycles until the mean force ratio is below `crit.ratio` and every servo wall is within
 /// `crit.stress_tolerance` of its target, or until `crit.max_steps`.
-pub fn cycle_to_equilibrium(
-    sim: &mut Simulation,
+/// `sim` is one process's state or, in a stage split over ranks, a [`Stepper`] on them.
+pub fn cycle_to_equilibrium<S: Stepper + ?Sized>(
+    sim: &mut S,
     crit: &EquilibriumCriterion,
 ) -> Result<EquilibriumOutcome, DemError> {
     let mut steps = 0;
@@ -63,7 +68,7 @@ pub fn cycle_to_equilibrium(
         }
         let ratio = sim.equilibrium_ratio().mean;
         let stress_error = sim
-            .walls
+            .walls()
             .iter()
             .filter_map(|w| {
                 w.servo
@@ -73,7 +78,7 @@ pub fn cycle_to_equilibrium(
         let reached = ratio < crit.ratio && stress_error < crit.stress_tolerance;
         if std::env::var_os("SANDING_TRACE").is_some() && steps % 2000 < chunk {
             let st: Vec<String> = sim
-                .walls
+                .walls()
                 .iter()
                 .map(|w| format!("{:.3}", w.stress / 1e6))
                 .collect();
@@ -111,6 +116,24 @@ pub fn load(
     loading: &Loading,
     servo_speed: f64,
     crit: &EquilibriumCriterion,
+) -> Result<EquilibriumOutcome, DemError> {
+    load_on(
+        spec,
+        loading,
+        servo_speed,
+        crit,
+        &(Rc::new(Alone) as Rc<dyn Comm>),
+    )
+}
+
+/// [`load`] with its cycling split over the ranks of `comm` (every rank calls it with the
+/// same specimen and ends with the same loaded one, [`stepping`]).
+pub fn load_on(
+    spec: &mut Specimen,
+    loading: &Loading,
+    servo_speed: f64,
+    crit: &EquilibriumCriterion,
+    comm: &Rc<dyn Comm>,
 ) -> Result<EquilibriumOutcome, DemError> {
     let t0 = Instant::now();
     let servo = |t: f64| -> Result<Option<Servo>, DemError> {
@@ -177,7 +200,7 @@ pub fn load(
             })
         }
     }
-    let out = cycle_to_equilibrium(&mut spec.sim, crit)?;
+    let out = stepping(&mut spec.sim, comm, |s| cycle_to_equilibrium(s, crit))?;
     if let Loading::Box {
         vertical_fixed: true,
         ..

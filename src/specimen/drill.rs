@@ -1,14 +1,17 @@
 //! Borehole drilling (paper §4.1; docs/physics.md §4.4): the balls inside the hole are softened in
 //! stages to zero stiffness, then removed, and the specimen is brought back to equilibrium.
 
+use std::rc::Rc;
 use std::time::Instant;
 
 use glam::DVec2;
 use serde::{Deserialize, Serialize};
 
 use super::compact::{cycle_to_equilibrium, EquilibriumCriterion, EquilibriumOutcome};
+use super::ranks::stepping;
 use super::Specimen;
 use crate::dem::{BreakMode, DemError};
+use crate::domain::comm::{Alone, Comm};
 
 /// How to drill.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -49,6 +52,16 @@ pub struct DrillReport {
 /// Drills a vertical hole of `p.radius` on the specimen's axis. Balls whose centre lies
 /// inside are removed; balls straddling the wall stay, so the wall is rough (docs/physics.md §4.4).
 pub fn drill(spec: &mut Specimen, p: &DrillParams) -> Result<DrillReport, DemError> {
+    drill_on(spec, p, &(Rc::new(Alone) as Rc<dyn Comm>))
+}
+
+/// [`drill`] with its stepping split over the ranks of `comm` (every rank calls it with the
+/// same specimen and ends with the same drilled one, [`stepping`]).
+pub fn drill_on(
+    spec: &mut Specimen,
+    p: &DrillParams,
+    comm: &Rc<dyn Comm>,
+) -> Result<DrillReport, DemError> {
     let rmax = spec.shape.max_hole_radius();
     if !(p.radius > 0.0 && p.radius < rmax) {
         return Err(DemError::Invalid {
@@ -84,7 +97,7 @@ pub fn drill(spec: &mut Specimen, p: &DrillParams) -> Result<DrillReport, DemErr
         mark = inside(&spec.sim);
         spec.sim.soften_balls(&mark, target / factor)?;
         factor = target;
-        spec.sim.run(p.steps_per_stage)?;
+        stepping(&mut spec.sim, comm, |s| s.run(p.steps_per_stage))?;
         steps += p.steps_per_stage;
         spec.record(
             "drilling",
@@ -110,7 +123,9 @@ pub fn drill(spec: &mut Specimen, p: &DrillParams) -> Result<DrillReport, DemErr
         .all(|b| b.mode == BreakMode::Removal));
     spec.drilled_mass += mass;
     spec.hole_radius = Some(p.radius);
-    let eq = cycle_to_equilibrium(&mut spec.sim, &p.criterion)?;
+    let eq = stepping(&mut spec.sim, comm, |s| {
+        cycle_to_equilibrium(s, &p.criterion)
+    })?;
     // The balls at the new wall, within two of the largest radii of it: those without a bond
     // are the first the flow can carry out.
     let rmax = spec

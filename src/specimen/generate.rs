@@ -1,5 +1,6 @@
 //! Specimen generation by radius expansion (docs/physics.md §4.1), in a box or a thick-walled cylinder.
 
+use std::rc::Rc;
 use std::time::Instant;
 
 use glam::{DVec2, DVec3};
@@ -8,10 +9,12 @@ use rand_pcg::Pcg64;
 use serde::{Deserialize, Serialize};
 
 use super::compact::{cycle_to_equilibrium, EquilibriumCriterion};
+use super::ranks::stepping;
 use super::{Shape, Specimen};
 use crate::dem::{
     box_walls, BallMaterial, DemError, DemParams, Servo, Simulation, Wall, WallArea, WallShape,
 };
+use crate::domain::comm::{Alone, Comm};
 
 /// Specimen geometry as the user gives it (m).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -283,10 +286,10 @@ fn pilot(p: &GenerationParams, mu: f64) -> GenerationParams {
 
 /// Finds the generation friction whose pilot specimen seats at the target porosity
 /// (porosity grows with friction). Returns (friction, pilot porosity, pilots run).
-fn find_friction(p: &GenerationParams) -> Result<(f64, f64, usize), DemError> {
+fn find_friction(p: &GenerationParams, comm: &Rc<dyn Comm>) -> Result<(f64, f64, usize), DemError> {
     let quiet = std::env::var_os("SANDING_QUIET").is_some();
     let run = |mu: f64| -> Result<f64, DemError> {
-        let n = generate_with(&pilot(p, mu), mu, true)?.interior_porosity();
+        let n = generate_with(&pilot(p, mu), mu, true, comm)?.interior_porosity();
         if !quiet {
             eprintln!("[generation] pilot with friction {mu:.3}: porosity {n:.4}");
         }
@@ -331,12 +334,18 @@ fn find_friction(p: &GenerationParams) -> Result<(f64, f64, usize), DemError> {
 /// servo walls move until the seating stress holds), so the count comes from the target
 /// porosity and the friction during growth sets the structure; see `generation_friction`.
 pub fn generate(p: &GenerationParams) -> Result<Specimen, DemError> {
+    generate_on(p, &(Rc::new(Alone) as Rc<dyn Comm>))
+}
+
+/// [`generate`] with its stepping split over the ranks of `comm`, pilots included (every
+/// rank calls it and ends with the same specimen, [`stepping`]).
+pub fn generate_on(p: &GenerationParams, comm: &Rc<dyn Comm>) -> Result<Specimen, DemError> {
     p.validate()?;
     let t0 = Instant::now();
     let (mu, note) = match p.generation_friction {
         Some(mu) => (mu, String::new()),
         None => {
-            let (mu, n, k) = find_friction(p)?;
+            let (mu, n, k) = find_friction(p, comm)?;
             (
                 mu,
                 format!(
@@ -346,14 +355,19 @@ pub fn generate(p: &GenerationParams) -> Result<Specimen, DemError> {
             )
         }
     };
-    let mut spec = generate_with(p, mu, false)?;
+    let mut spec = generate_with(p, mu, false, comm)?;
     if let Some(r) = spec.log.first_mut() {
         r.detail.push_str(&note);
     }
     Ok(spec)
 }
 
-fn generate_with(p: &GenerationParams, mu: f64, pilot: bool) -> Result<Specimen, DemError> {
+fn generate_with(
+    p: &GenerationParams,
+    mu: f64,
+    pilot: bool,
+    comm: &Rc<dyn Comm>,
+) -> Result<Specimen, DemError> {
     let t0 = Instant::now();
     let n = p.ball_count();
     let mut rng = Pcg64::seed_from_u64(p.seed);
@@ -459,8 +473,10 @@ fn generate_with(p: &GenerationParams, mu: f64, pilot: bool) -> Result<Specimen,
             .map(|&id| radii[id as usize] * s)
             .collect();
         spec.sim.set_radii(&now, &grow_mat)?;
-        spec.sim.update_timestep();
-        spec.sim.run(p.steps_per_stage)?;
+        stepping(&mut spec.sim, comm, |s| {
+            s.update_timestep();
+            s.run(p.steps_per_stage)
+        })?;
         steps += p.steps_per_stage;
     }
     let record = |spec: &mut Specimen, stage: &str, steps, secs, detail: String| {
@@ -497,7 +513,9 @@ fn generate_with(p: &GenerationParams, mu: f64, pilot: bool) -> Result<Specimen,
     for w in &mut spec.sim.walls {
         w.servo = Some(servo);
     }
-    let out = cycle_to_equilibrium(&mut spec.sim, &p.criterion)?;
+    let out = stepping(&mut spec.sim, comm, |s| {
+        cycle_to_equilibrium(s, &p.criterion)
+    })?;
     spec.sim.particles.friction.fill(p.material.friction);
     spec.initial_mass = spec.remaining_mass();
     let detail = format!(

@@ -12,12 +12,15 @@ mod drill;
 mod file;
 mod generate;
 pub mod packing;
+pub mod ranks;
 
 pub use bonding::{bond, BondingParams};
-pub use compact::{cycle_to_equilibrium, load, EquilibriumCriterion, EquilibriumOutcome, Loading};
-pub use drill::{drill, DrillParams, DrillReport};
+pub use compact::{
+    cycle_to_equilibrium, load, load_on, EquilibriumCriterion, EquilibriumOutcome, Loading,
+};
+pub use drill::{drill, drill_on, DrillParams, DrillReport};
 pub use file::SPECIMEN_FORMAT_VERSION;
-pub use generate::{generate, GenerationParams, ShapeParams, REACHABLE_POROSITY};
+pub use generate::{generate, generate_on, GenerationParams, ShapeParams, REACHABLE_POROSITY};
 
 use glam::DVec2;
 use serde::{Deserialize, Serialize};
