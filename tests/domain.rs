@@ -293,8 +293,10 @@ fn a_specimen_prepared_on_ranks_is_one_process_s() {
     let mut scn = Scenario::from_toml(&std::fs::read_to_string(p).unwrap()).unwrap();
     scn.specimen.generation_friction = None;
     let mut g = scn.generation();
-    // Wide, so that the search ends after its first two pilots.
+    // Wide, so that the search ends after its first two pilots; a frictionless packing
+    // creeps, so its seating is cut short (the comparison holds at any step).
     g.porosity_tolerance = 0.05;
+    g.criterion.max_steps = 3000;
     let prepare = move |comm: &Rc<dyn Comm>| -> Specimen {
         let mut spec = specimen::generate_on(&g, comm).unwrap();
         specimen::bond(&mut spec, &scn.bonding()).unwrap();

@@ -169,25 +169,25 @@ fn a_run_on_two_or_three_ranks_writes_what_one_process_writes() {
     assert!(produced.lines().count() > 1, "no grain produced");
     assert!(breaks.lines().count() > 1, "no bond broke");
     let one = cached_specimen(&cache);
-    for ranks in [2, 3] {
-        // Each with its own cache: the specimen is prepared on the ranks, every stage split.
-        let out = dir.join(format!("r{ranks}"));
-        let own = dir.join(format!("cache{ranks}"));
-        run(ranks, &out, &own, Stop::Never).unwrap();
-        assert_same(&dir.join("r1"), &out);
-        assert_eq!(
-            stages(&dir.join("r1")),
-            stages(&out),
-            "specimen.log on {ranks} ranks"
-        );
-        let split = cached_specimen(&own);
-        assert_eq!(
-            one.sim.state_hash(),
-            split.sim.state_hash(),
-            "{ranks} ranks"
-        );
-        assert_eq!(one.log.len(), split.log.len());
-    }
+    // On 2 ranks with a cache of its own: the specimen is prepared on the ranks, every stage
+    // split (.ci/mpi-check prepares on 3 MPI ranks); on 3, from the cache.
+    let own = dir.join("cache2");
+    run(2, &dir.join("r2"), &own, Stop::Never).unwrap();
+    assert_same(&dir.join("r1"), &dir.join("r2"));
+    assert_eq!(
+        stages(&dir.join("r1")),
+        stages(&dir.join("r2")),
+        "specimen.log"
+    );
+    let split = cached_specimen(&own);
+    assert_eq!(
+        one.sim.state_hash(),
+        split.sim.state_hash(),
+        "the prepared specimen"
+    );
+    assert_eq!(one.log.len(), split.log.len());
+    run(3, &dir.join("r3"), &cache, Stop::Never).unwrap();
+    assert_same(&dir.join("r1"), &dir.join("r3"));
     // Stopped on 3 ranks after 2 iterations, resumed on 2: the uninterrupted run.
     let out = dir.join("stopped");
     let err = run(3, &out, &cache, Stop::After(2)).unwrap_err();
