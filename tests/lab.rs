@@ -436,12 +436,12 @@ fn nu_over_confinements_compares_the_mean_of_the_envelope() {
 
 /// The calibrated Castlegate (`materials/castlegate.toml`) against Table 2 as read, on the
 /// same small packing and seed: at least 3 times Table 2's UCS, with an unconfined ν below
-/// 0.5. At full size the two rocks differ by a factor of about 7 (docs/lab.md); on the
-/// small specimen Table 2's 30 % of bonds barely percolate and seed 1 gives 14.3 against
-/// 0.49 MPa, a factor of 29. 3× separates a calibrated rock from Table 2 relabelled with
+/// 0.5. At full size the two rocks differ by a factor of about 6 (docs/lab.md); on the
+/// small specimen Table 2's 30 % of bonds barely percolate and seed 1 gives 9.9 against
+/// 0.49 MPa, a factor of 20. 3× separates a calibrated rock from Table 2 relabelled with
 /// room for the small specimen's scatter. ν < 0.5 is the bound an elastic solid obeys;
 /// Table 2 gives 3.3 here. The small specimen's core (the balls 2 r_max inside its surface)
-/// is a few dozen balls, so its ν is coarse (Castlegate's is −0.35 on seed 1) and only the
+/// is a few dozen balls, so its ν is coarse (Castlegate's is −0.16 on seed 1) and only the
 /// bound is checked; the full-size figures are in docs/lab.md.
 #[test]
 fn castlegate_is_stronger_than_table2_and_elastic() {

@@ -3,7 +3,8 @@
 # tested at σ3 = 0, 2.5, 5, 10 MPa, for each reading of Table 2 and three seeds.
 # One JSON per (reading, seed) in this folder; finished ones are skipped, so the script
 # continues where it stopped. Summarise with `python3 summarise.py`.
-#   usage: docs/lab/table2-study/run.sh [path/to/sanding]
+#   usage: docs/lab/table2-study/run.sh [path/to/sanding] [seeds, default "1 2 3"]
+# Two calls with different seeds can run at once, one core each (RAYON_NUM_THREADS=1).
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 bin="${1:-$here/../../../target/release/sanding}"
@@ -17,7 +18,7 @@ readings=(
   "seat10-lambda1|--bond-fraction 0.3 --bond-radius-multiplier 1 --seat-stress-mpa 10"
   "seat10|--bond-fraction 0.3 --bond-radius-multiplier 0.001,1 --seat-stress-mpa 10"
 )
-for seed in 1 2 3; do
+for seed in ${2:-1 2 3}; do
   for r in "${readings[@]}"; do
     name="${r%%|*}"; opts="${r#*|}"
     out="$here/$name-seed$seed.json"
