@@ -57,11 +57,14 @@ pub(crate) fn io(path: &Path) -> impl Fn(std::io::Error) -> RunError + '_ {
     }
 }
 
-/// The default of [`RunOptions::reorder_every`] on the command line.
-pub const REORDER_EVERY: u32 = 0;
+/// The default of [`RunOptions::reorder_every`]: a generated specimen's balls sit in memory
+/// in creation order, at random places in space; re-sorting them at every 10th rebuild
+/// makes the paper-size block's flow-off stepping about 1.4 times as fast, for a re-sort
+/// whose cost is lost in the noise (docs/performance.md "Memory order").
+pub const REORDER_EVERY: u32 = 10;
 
 /// How to run.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug)]
 pub struct RunOptions {
     /// Stop (with a checkpoint, as on a cancel request) after this many flow iterations in
     /// total.
@@ -86,6 +89,20 @@ pub struct RunOptions {
     /// neighbour-list rebuild (0: never), for cache locality as balls move and leave.
     /// Every output is the same for any value (docs/physics.md §1.6).
     pub reorder_every: u32,
+}
+
+impl Default for RunOptions {
+    fn default() -> Self {
+        Self {
+            stop_after_iterations: None,
+            quiet: false,
+            specimen_cache: None,
+            cancel: Cancel::default(),
+            checkpoint: Which::default(),
+            force: false,
+            reorder_every: REORDER_EVERY,
+        }
+    }
 }
 
 /// The driver's lines on the terminal: above the progress bar when there is one.
