@@ -284,3 +284,49 @@ fn compare_refuses_empty_folders_and_run_options() {
     assert!(!empty.join("comparison.md").exists());
     let _ = std::fs::remove_dir_all(&empty);
 }
+
+/// The ensemble report's table for a case whose runs are named after the seed (the quick
+/// blocks pool two specimens, `seed=2K−1` and `seed=2K`, under ensemble seed K) matches the
+/// runs by position, so every seed's value is in each row. From the committed Castlegate
+/// ensemble's block-iso, seeds 1 and 2; a table keyed by the runs' names would list seed 1
+/// alone.
+#[test]
+fn an_ensemble_table_matches_runs_named_after_their_seed() {
+    let committed =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/reproduction/quick-seeds-castlegate");
+    let out = tmp("ensemble-pooled");
+    for k in [1, 2] {
+        let from = committed.join(format!("seed={k}/block-iso"));
+        let to = out.join(format!("seed={k}/block-iso"));
+        for entry in walk(&from) {
+            let dest = to.join(entry.strip_prefix(&from).unwrap());
+            std::fs::create_dir_all(dest.parent().unwrap()).unwrap();
+            std::fs::copy(&entry, &dest).unwrap();
+        }
+    }
+    let text = sanding::reproduce::ensemble::report_text(&out, true);
+    let row = |run: &str| {
+        text.lines()
+            .find(|l| l.starts_with(&format!("| {run} | produced sand in the flow (g) |")))
+            .unwrap_or_else(|| panic!("no {run} row:\n{text}"))
+            .to_string()
+    };
+    for run in ["run 1 of 2", "run 2 of 2"] {
+        let r = row(run);
+        assert!(r.contains(" 1: ") && r.contains(", 2: "), "{r}");
+    }
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+fn walk(dir: &Path) -> Vec<PathBuf> {
+    let mut files = Vec::new();
+    for e in std::fs::read_dir(dir).unwrap() {
+        let p = e.unwrap().path();
+        if p.is_dir() {
+            files.extend(walk(&p));
+        } else {
+            files.push(p);
+        }
+    }
+    files
+}

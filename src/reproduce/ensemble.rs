@@ -254,21 +254,34 @@ fn mean_curve(curves: &[Vec<(f64, f64)>]) -> Vec<(f64, f64)> {
 
 /// The section of one case: its ensemble figure and the table of its figures.
 fn case_section(out: &Path, trees: &[(u64, PathBuf)], name: &str, fig: &str) -> Option<String> {
-    // The runs of the case (one, or one per sweep value) as the first seed that has it.
-    let (_, runs) = trees.iter().find_map(|(_, d)| case_runs(d, name))?;
-    let labels: Vec<String> = runs.into_iter().map(|(l, _)| l).collect();
+    // Each seed's runs of the case (one, or one per sweep value), matched by position: a
+    // sweep over the seed itself (the quick blocks' two specimens, seeds 2K − 1 and 2K)
+    // names its runs differently in every seed.
+    let per_seed: Vec<(u64, Vec<(String, PathBuf)>)> = trees
+        .iter()
+        .filter_map(|(k, d)| Some((*k, case_runs(d, name)?.1)))
+        .collect();
+    let n_runs = per_seed.first()?.1.len();
     let mut r = format!("### {name}\n\n{fig}. ");
     let mut groups = Vec::new();
     let mut table =
         String::from("| run | figure | mean | min – max | each seed |\n|---|---|---|---|---|\n");
-    for label in &labels {
-        let dirs: Vec<(u64, PathBuf)> = trees
+    for i in 0..n_runs {
+        let dirs: Vec<(u64, PathBuf)> = per_seed
             .iter()
-            .map(|(k, d)| {
-                let c = d.join(name);
-                (*k, if label.is_empty() { c } else { c.join(label) })
-            })
+            .filter_map(|(k, runs)| Some((*k, runs.get(i)?.1.clone())))
             .collect();
+        let label = &per_seed[0].1[i].0;
+        let same = per_seed
+            .iter()
+            .all(|(_, runs)| runs.get(i).is_some_and(|(l, _)| l == label));
+        let shown = if label.is_empty() {
+            name.to_string()
+        } else if same {
+            label.clone()
+        } else {
+            format!("run {} of {n_runs}", i + 1)
+        };
         let sums: Vec<(u64, RunSummary)> = dirs
             .iter()
             .filter_map(|(k, d)| Some((*k, summary(d)?)))
@@ -276,11 +289,6 @@ fn case_section(out: &Path, trees: &[(u64, PathBuf)], name: &str, fig: &str) -> 
         if sums.is_empty() {
             continue;
         }
-        let shown = if label.is_empty() {
-            name
-        } else {
-            label.as_str()
-        };
         for f in FIGURES {
             let v: Vec<f64> = sums.iter().map(|(_, s)| (f.of)(s)).collect();
             let Some((m, lo, hi)) = stats(&v) else {
@@ -303,7 +311,7 @@ fn case_section(out: &Path, trees: &[(u64, PathBuf)], name: &str, fig: &str) -> 
         let curves: Vec<Vec<(f64, f64)>> = dirs.iter().filter_map(|(_, d)| sand_curve(d)).collect();
         if !curves.is_empty() {
             let mean = mean_curve(&curves);
-            groups.push((shown.to_string(), curves, mean));
+            groups.push((shown, curves, mean));
         }
     }
     let n_seeds = trees.len();
