@@ -223,35 +223,96 @@ struct BondOutLanes {
     f: [V; 3],
     ta: [V; 3],
     tb: [V; 3],
-    /// The bond was intact with distinct centres, so its state is written back.
-    live: [bool; LANES],
-    /// New state of a live bond.
-    state: [BondState; LANES],
+    /// 1 when the bond was intact with distinct centres, so its state is written back.
+    live: [u64; LANES],
+    /// New state of a live bond, as its byte (`BondState as u8`): whole-width lanes, so
+    /// that the lane loop vectorises on AVX2 too.
+    state: [u64; LANES],
+}
+
+/// One block of bonds' own state, lane by lane (structure of arrays): the lane loop then
+/// reads it with whole-vector loads, which AVX2 needs to vectorise it (gathered from the
+/// bonds' 136-byte records, the loop stayed scalar there).
+#[derive(Default)]
+struct BondInLanes {
+    radius: V,
+    kn: V,
+    ks: V,
+    sigma_c: V,
+    tau_c: V,
+    fn_: V,
+    fs: [V; 3],
+    mt: [V; 3],
+    mb: [V; 3],
+    /// 1 for an intact bond.
+    intact: [u64; LANES],
+}
+
+impl BondInLanes {
+    /// Copies bond `q` into lane `l`.
+    #[inline(always)]
+    fn load(&mut self, l: usize, q: &Bond) {
+        self.radius[l] = q.radius;
+        self.kn[l] = q.kn;
+        self.ks[l] = q.ks;
+        self.sigma_c[l] = q.sigma_c;
+        self.tau_c[l] = q.tau_c;
+        self.fn_[l] = q.fn_;
+        for (k, (fs, (mt, mb))) in self
+            .fs
+            .iter_mut()
+            .zip(self.mt.iter_mut().zip(self.mb.iter_mut()))
+            .enumerate()
+        {
+            fs[l] = q.fs[k];
+            mt[l] = q.mt[k];
+            mb[l] = q.mb[k];
+        }
+        self.intact[l] = (q.state == BondState::Intact) as u64;
+    }
+
+    /// Lane `l` as a bond (the ball indices are not used by the law).
+    #[inline(always)]
+    fn bond(&self, l: usize) -> Bond {
+        Bond {
+            a: 0,
+            b: 0,
+            radius: self.radius[l],
+            kn: self.kn[l],
+            ks: self.ks[l],
+            sigma_c: self.sigma_c[l],
+            tau_c: self.tau_c[l],
+            fn_: self.fn_[l],
+            fs: get(&self.fs, l),
+            mt: get(&self.mt, l),
+            mb: get(&self.mb, l),
+            state: BondState::Intact,
+        }
+    }
 }
 
 /// The branch-free lane loop of the parallel bond: [`super::contact::geometry`], then
 /// [`super::bond::parallel_bond`] and the moments about each centre. Lanes of bonds that are
-/// not intact or whose centres coincide compute garbage that the caller drops (`live` false).
+/// not intact or whose centres coincide compute garbage that the caller drops (`live` 0).
 ///
 /// # Safety
-/// Every `ia[l]`, `ib[l]` is below `p.len()`, and `bs` points to at least `max(kk) + 1` bonds.
+/// Every `ia[l]`, `ib[l]` is below `p.len()`.
 #[inline(always)]
 unsafe fn bond_lanes(
     p: &Particles,
     ia: &[usize; LANES],
     ib: &[usize; LANES],
-    bs: *const Bond,
-    kk: &[usize; LANES],
+    bi: &BondInLanes,
     o: &mut BondOutLanes,
     dt: f64,
 ) {
     for l in 0..LANES {
         let (a, b) = (ia[l], ib[l]);
-        let q = &*bs.add(kk[l]);
+        let q = bi.bond(l);
         let g = lane_geometry(p, a, b);
-        let live = q.state == BondState::Intact && g.dist != 0.0;
-        let st = parallel_bond(q, g.n, g.vn, g.vs, g.dw, dt);
-        let (fn_, state) = (st.fn_, st.state);
+        let live = bi.intact[l] != 0 && g.dist != 0.0;
+        let st = parallel_bond(&q, g.n, g.vn, g.vs, g.dw, dt);
+        let (fn_, state) = (st.fn_, st.state as u8 as u64);
         let (fsx, fsy, fsz) = st.fs;
         let (mtx, mty, mtz) = st.mt;
         let (mbx, mby, mbz) = st.mb;
@@ -260,7 +321,7 @@ unsafe fn bond_lanes(
         // the moments about each centre
         let ta = cross(g.ca, (-fx, -fy, -fz));
         let tb = cross(g.cb, (fx, fy, fz));
-        let carry = live && state == BondState::Intact;
+        let carry = live && state == BondState::Intact as u64;
         o.fn_[l] = fn_;
         put(&mut o.fs, l, (fsx, fsy, fsz), true);
         put(&mut o.mt, l, (mtx, mty, mtz), true);
@@ -268,7 +329,7 @@ unsafe fn bond_lanes(
         put(&mut o.f, l, (fx, fy, fz), carry);
         put(&mut o.ta, l, (ta.0 - mx, ta.1 - my, ta.2 - mz), carry);
         put(&mut o.tb, l, (tb.0 + mx, tb.1 + my, tb.2 + mz), carry);
-        o.live[l] = live;
+        o.live[l] = live as u64;
         o.state[l] = state;
     }
 }
@@ -281,34 +342,38 @@ fn bond_blocks_impl(p: &Particles, bonds: &mut [Bond], out: &mut [PairOut], dt: 
     assert!(bonds.len() == out.len());
     let mut ia = [0usize; LANES];
     let mut ib = [0usize; LANES];
-    let mut kk = [0usize; LANES];
+    let mut bi = BondInLanes::default();
     let mut res = BondOutLanes::default();
     let mut broke = 0usize;
     for (bs, os) in bonds.chunks_mut(LANES).zip(out.chunks_mut(LANES)) {
         let m = bs.len();
         for l in 0..LANES {
-            let k = if l < m { l } else { 0 };
-            let (a, b) = (bs[k].a as usize, bs[k].b as usize);
+            let q = &bs[if l < m { l } else { 0 }];
+            let (a, b) = (q.a as usize, q.b as usize);
             assert!(a < n && b < n);
             ia[l] = a;
             ib[l] = b;
-            kk[l] = k;
+            bi.load(l, q);
         }
-        // SAFETY: ball indices checked just above; `kk` indexes `bs`.
-        unsafe { bond_lanes(p, &ia, &ib, bs.as_ptr(), &kk, &mut res, dt) };
+        // SAFETY: ball indices checked just above.
+        unsafe { bond_lanes(p, &ia, &ib, &bi, &mut res, dt) };
         for (l, (q, o)) in bs.iter_mut().zip(os.iter_mut()).enumerate() {
             *o = PairOut {
                 f: get(&res.f, l),
                 ta: get(&res.ta, l),
                 tb: get(&res.tb, l),
             };
-            if res.live[l] {
+            if res.live[l] != 0 {
                 q.fn_ = res.fn_[l];
                 q.fs = get(&res.fs, l);
                 q.mt = get(&res.mt, l);
                 q.mb = get(&res.mb, l);
-                q.state = res.state[l];
-                broke += (res.state[l] != BondState::Intact) as usize;
+                q.state = match res.state[l] {
+                    0 => BondState::Intact,
+                    1 => BondState::BrokeTension,
+                    _ => BondState::BrokeShear,
+                };
+                broke += (res.state[l] != 0) as usize;
             }
         }
     }

@@ -59,7 +59,7 @@ pub(crate) fn io(path: &Path) -> impl Fn(std::io::Error) -> RunError + '_ {
 
 /// The default of [`RunOptions::reorder_every`]: a generated specimen's balls sit in memory
 /// in creation order, at random places in space; re-sorting them at every 10th rebuild
-/// makes the paper-size block's flow-off stepping about 1.4 times as fast, for a re-sort
+/// makes the paper-size block's flow-off stepping about 1.5 times as fast, for a re-sort
 /// whose cost is lost in the noise (docs/performance.md "Memory order").
 pub const REORDER_EVERY: u32 = 10;
 
