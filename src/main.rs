@@ -5,7 +5,7 @@ mod cli;
 
 /// sanding: bonded-particle DEM coupled to Darcy flow, for sand production around boreholes.
 #[derive(Debug, Parser)]
-#[command(name = "sanding", version, about, long_about = None)]
+#[command(name = "sanding", version = concat!(env!("CARGO_PKG_VERSION"), " (", env!("SANDING_BUILD"), ")"), about, long_about = None)]
 struct Cli {
     #[command(subcommand)]
     command: Command,

@@ -198,6 +198,9 @@ impl RunFolder {
 pub struct RunSummary {
     pub name: String,
     pub version: String,
+    /// The commit of the build that wrote it ([`crate::BUILD`]).
+    #[serde(default)]
+    pub build: Option<String>,
     pub seed: u64,
     pub initial_mass_g: f64,
     pub drilled_mass_g: f64,

@@ -192,6 +192,14 @@ fn run_end_to_end_writes_every_output() {
     ] {
         assert!(summary.get(k).is_some(), "summary.json lacks {k}");
     }
+    // The build that wrote it, as `sanding --version` names it.
+    assert_eq!(summary["build"].as_str(), Some(sanding::BUILD));
+    let version = bin().arg("--version").output().unwrap();
+    let version = String::from_utf8_lossy(&version.stdout);
+    assert!(
+        !sanding::BUILD.is_empty() && version.contains(&format!("({})", sanding::BUILD)),
+        "{version}"
+    );
     let g = |k: &str| summary[k].as_f64().unwrap();
     // Stage timers of the flow phase: every stage is timed, and the parts of the DEM steps
     // and of the iterations add up to no more than the wall time they are parts of.

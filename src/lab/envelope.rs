@@ -69,6 +69,9 @@ pub fn fit_mohr_coulomb(points: &[(f64, f64)]) -> Option<MohrFit> {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct EnvelopeResult {
     pub tests: Vec<TestResult>,
+    /// The commit of the build that ran the tests ([`crate::BUILD`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub build: Option<String>,
     /// `None` when the points admit no Mohr–Coulomb line.
     pub fit: Option<MohrFit>,
 }
@@ -104,7 +107,11 @@ pub fn envelope_on(
         };
         tests.push(compression_test_on(prep, &p)?);
     }
-    let mut r = EnvelopeResult { tests, fit: None };
+    let mut r = EnvelopeResult {
+        tests,
+        build: Some(crate::BUILD.into()),
+        fit: None,
+    };
     r.fit = fit_mohr_coulomb(&r.points());
     Ok(r)
 }

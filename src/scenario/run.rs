@@ -735,6 +735,7 @@ fn summary(
     RunSummary {
         name: scn.run.name.clone(),
         version: env!("CARGO_PKG_VERSION").into(),
+        build: Some(crate::BUILD.into()),
         seed: scn.run.seed,
         initial_mass_g: spec.initial_mass * 1e3,
         drilled_mass_g: spec.drilled_mass * 1e3,

@@ -27,12 +27,14 @@ for path in sorted(glob.glob(os.path.join(here, "*-seed*.json"))):
         "coordination": ucs.get("coordination", float("nan")),
         "unbonded_share": ucs.get("unbonded_share", float("nan")),
         "all_peaked": all(t["stopped_by"] == "post-peak drop" for t in env["tests"]),
+        # Files written before envelopes named their build say nothing of it.
+        "build": env.get("build", "unrecorded"),
     })
 
 keys = ["ucs_mpa", "e50_gpa", "nu", "c_mpa", "phi_deg", "porosity", "coordination", "unbonded_share"]
 out = []
-print("| reading | seeds | " + " | ".join(keys) + " | every test peaked |")
-print("|---|---|" + "---|" * len(keys) + "---|")
+print("| reading | seeds | " + " | ".join(keys) + " | every test peaked | builds |")
+print("|---|---|" + "---|" * len(keys) + "---|---|")
 for name, seeds in rows.items():
     cells = []
     line = {"reading": name, "seeds": len(seeds)}
@@ -43,8 +45,10 @@ for name, seeds in rows.items():
         line[k + "_mean"], line[k + "_min"], line[k + "_max"] = m, min(v), max(v)
     peaked = all(s["all_peaked"] for s in seeds)
     line["every_test_peaked"] = peaked
+    line["builds"] = " ".join(sorted({s["build"] for s in seeds}))
     out.append(line)
-    print(f"| {name} | {len(seeds)} | " + " | ".join(cells) + f" | {'yes' if peaked else 'no'} |")
+    print(f"| {name} | {len(seeds)} | " + " | ".join(cells)
+          + f" | {'yes' if peaked else 'no'} | {line['builds']} |")
 
 if out:
     with open(os.path.join(here, "summary.csv"), "w", newline="") as f:

@@ -1,0 +1,26 @@
+//! Embeds the commit the binary is built from as `SANDING_BUILD` (`sanding --version`, the
+//! `build` key of a run's summary.json and of the lab's JSON), so that every committed result
+//! names the build that made it: the short hash, with `-modified` when tracked files differ
+//! from it, or `unknown` outside a git checkout.
+use std::process::Command;
+
+fn git(args: &[&str]) -> Option<String> {
+    let out = Command::new("git").args(args).output().ok()?;
+    out.status
+        .success()
+        .then(|| String::from_utf8_lossy(&out.stdout).trim().to_string())
+}
+
+fn main() {
+    for p in [".git/HEAD", ".git/index", ".git/refs", "src"] {
+        println!("cargo:rerun-if-changed={p}");
+    }
+    let build = match git(&["rev-parse", "--short=7", "HEAD"]) {
+        Some(c) => match git(&["status", "--porcelain", "--untracked-files=no"]) {
+            Some(s) if !s.is_empty() => format!("{c}-modified"),
+            _ => c,
+        },
+        None => "unknown".into(),
+    };
+    println!("cargo:rustc-env=SANDING_BUILD={build}");
+}
