@@ -1,10 +1,11 @@
-//! The linear contact kernel, vectorised across pairs.
+//! The linear contact and parallel-bond kernels, vectorised across pairs and bonds.
 //!
-//! The contact pass is bound by arithmetic (about 110 flops per listed pair), and a pair at a
-//! time leaves the vector units idle. Here pairs are processed in blocks of [`LANES`]: a
-//! gather loop copies each pair's inputs into lane arrays (structure of arrays), a
-//! branch-free loop over the lanes does the arithmetic, which LLVM turns into 4- or 8-wide
-//! vector code, and a scatter loop writes the shear history and the per-pair outputs.
+//! A pair at a time leaves the vector units idle (about 110 flops per listed pair, 250 per
+//! bond). Here pairs and bonds are processed in blocks of [`LANES`]: a branch-free loop over
+//! the lanes does the arithmetic, which LLVM turns into 4- or 8-wide vector code, and a
+//! scatter loop writes the new history and the per-pair outputs. The contact lanes read the
+//! balls' arrays directly (LLVM gathers them); the bond lanes first copy each bond's own
+//! record into lane arrays (structure of arrays), without which the AVX2 build stays scalar.
 //!
 //! The laws are not written here: each lane calls the one branch-free source of each
 //! (`contact::geometry`, `contact::linear_law`,
