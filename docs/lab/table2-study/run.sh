@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The Table 2 study: full-size plugs (Ø 25 × 50 mm) made as the reproduction makes them,
-# tested at σ3 = 0, 2.5, 5, 10 MPa, for each reading of Table 2 and three seeds.
+# tested at σ3 = 0, 2.5, 5, 10 MPa to a real peak (a 10 % strain cap that the strong readings
+# need), for each reading of Table 2 and three seeds.
 # One JSON per (reading, seed) in this folder; finished ones are skipped, so the script
 # continues where it stopped. Summarise with `python3 summarise.py`.
 #   usage: docs/lab/table2-study/run.sh [path/to/sanding] [seeds, default "1 2 3"]
@@ -25,7 +26,7 @@ for seed in ${2:-1 2 3}; do
     [ -s "$out" ] && continue
     echo "== $name seed $seed ($(date -u +%H:%M:%S))"
     # shellcheck disable=SC2086
-    "$bin" lab envelope --confining 0,2.5,5,10 --strain-cap-pct 5 --seed "$seed" $opts --json \
+    "$bin" lab envelope --confining 0,2.5,5,10 --strain-cap-pct 10 --seed "$seed" $opts --json \
       > "$out.tmp"
     mv "$out.tmp" "$out"
   done
