@@ -87,3 +87,23 @@ for rock in ROCKS.values():
         a, i = sand.get((rock, "block-aniso", rule)), sand.get((rock, "block-iso", rule))
         if a is not None and i:
             print(f"| {rock} | {rule} | {a / i:.2f} |")
+
+# The same specimens under each rule: the change from the paper's rule, specimen by specimen.
+print()
+print("| rock | case | rule | sand change, mean (min to max) | deepest failed zone change, mm, mean (min to max) |")
+print("|---|---|---|---|---|")
+base = {(r["rock"], r["case"], r["specimen_seed"]): r for r in out if r["rule"] == "default"}
+for rock in ROCKS.values():
+    for case in ["block-iso", "block-aniso"]:
+        for rule in RULES[1:]:
+            ds, dz = [], []
+            for r in out:
+                b = base.get((r["rock"], r["case"], r["specimen_seed"]))
+                if (r["rock"], r["case"], r["rule"]) != (rock, case, rule) or b is None:
+                    continue
+                ds.append(100 * (r["produced_mass_g"] / b["produced_mass_g"] - 1))
+                dz.append(r["failed_zone_depth_max_mm"] - b["failed_zone_depth_max_mm"])
+            if ds:
+                print(f"| {rock} | {case} | {rule} | {statistics.fmean(ds):+.1f} % "
+                      f"({min(ds):+.1f} to {max(ds):+.1f} %) | {statistics.fmean(dz):+.2f} "
+                      f"({min(dz):+.2f} to {max(dz):+.2f}) |")
