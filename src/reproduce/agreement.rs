@@ -348,7 +348,9 @@ fn iso_against_aniso_sand(out: &Path) -> Check {
         // The reasons below are printed only where their numbers hold.
         let mut why = Vec::new();
         let u1 = mohr_coulomb_ucs(TABLE1_STRENGTH);
-        if let Some(u) = table2_ucs().filter(|&u| u < 0.5 * u1) {
+        // Only for runs of Table 2's own rock (not of a material put in its place).
+        let table2_rock = super::named_material(out).is_none_or(|m| m == "table2");
+        if let Some(u) = table2_ucs().filter(|&u| table2_rock && u < 0.5 * u1) {
             why.push(format!(
                 "Table 2's micro-properties make a rock far weaker unconfined than Table 1's \
                  (UCS {u:.1} MPa in the virtual test against {u1:.1} MPa from c, φ)"
@@ -961,6 +963,27 @@ mod tests {
         assert_eq!(cs.len(), 16);
         assert!(cs.iter().all(|c| c.verdict == Verdict::NotRun));
         assert!(section(&out).contains("**0 agree, 0 disagree, 16 not run, 0 without"));
+    }
+
+    /// The committed block runs: Table 2's weakness is a reason only for Table 2's own rock,
+    /// not for the calibrated Castlegate (whose 60/30 MPa block gives 0.96 times the sand of
+    /// its 60/60 MPa one, also a disagreement).
+    #[test]
+    fn the_weak_rock_is_a_reason_for_table2_only() {
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/reproduction");
+        let weak = "Table 2's micro-properties make a rock far weaker";
+        let t2 = iso_against_aniso_sand(&root);
+        assert!(
+            t2.verdict == Verdict::Disagrees && t2.why.contains(weak),
+            "{}",
+            t2.why
+        );
+        let cg = iso_against_aniso_sand(&root.join("castlegate"));
+        assert!(
+            cg.verdict == Verdict::Disagrees && !cg.why.contains(weak),
+            "{}",
+            cg.why
+        );
     }
 
     /// Load steps are cut at the record before each step's first, and stress levels sum
