@@ -34,7 +34,7 @@
 //! [`output`]. [`dem`] knows nothing above it; [`analytical`] stands alone; the command
 //! line (`src/cli/`) parses, calls the library and prints.
 
-/// The commit this library was built from (short hash, `-modified` when tracked files
+/// The commit this library was built from (short hash, `-modified` when its sources
 /// differ from it, `unknown` outside a git checkout; `build.rs`): recorded with every result.
 pub const BUILD: &str = env!("SANDING_BUILD");
 
