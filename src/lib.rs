@@ -28,7 +28,7 @@
 //! | [`cancel`] | the stop token a run checks at its checkpointable points |
 //! | [`bench`](mod@bench) | the stepping benchmark of `sanding bench`: timing, packing files, the LIGGGHTS comparison |
 //! | [`exact`] | exact, order-independent sums of `f64` (global sums over balls) |
-//! | [`fsutil`], [`units`] | atomic writes; unit conversions |
+//! | [`fsutil`], [`units`], [`clock`] | atomic writes; unit conversions; the process's CPU clock |
 //!
 //! Data flows one way: [`scenario`] → [`specimen`] → [`dem`] ⇄ [`coupling`] ⇄ [`flow`] →
 //! [`output`]. [`dem`] knows nothing above it; [`analytical`] stands alone; the command
@@ -42,6 +42,7 @@ pub mod analytical;
 pub mod batch;
 pub mod bench;
 pub mod cancel;
+pub mod clock;
 pub mod coupling;
 pub mod dem;
 pub mod domain;

@@ -230,6 +230,11 @@ pub struct RunSummary {
     /// DEM steps of the coupled iterations; with `flow_wall_time_s`, the flow phase's speed.
     #[serde(default)]
     pub flow_steps: Option<u64>,
+    /// CPU seconds of the process (all threads; rank 0's under MPI) over the coupled
+    /// iterations: about `flow_wall_time_s` × threads when the run had its cores, less on
+    /// a busy machine. `None` where the CPU clock cannot be read (off Linux).
+    #[serde(default)]
+    pub flow_cpu_time_s: Option<f64>,
     /// Balls in the fewest-filled measurement sphere of the flow grid at the end of the run
     /// (paper §4.2: a sphere needs ≥ 6 balls); spheres at the hole lose balls to production.
     #[serde(default)]

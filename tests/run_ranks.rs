@@ -102,7 +102,12 @@ fn outputs(dir: &Path) -> Vec<(String, Vec<u8>)> {
             if name == "summary.json" {
                 let mut v: serde_json::Value = serde_json::from_slice(&bytes).unwrap();
                 let m = v.as_object_mut().unwrap();
-                for k in ["wall_time_s", "flow_wall_time_s", "flow_stage_seconds"] {
+                for k in [
+                    "wall_time_s",
+                    "flow_wall_time_s",
+                    "flow_cpu_time_s",
+                    "flow_stage_seconds",
+                ] {
                     assert!(m.remove(k).is_some(), "summary.json lacks {k}");
                 }
                 bytes = serde_json::to_vec(&v).unwrap();

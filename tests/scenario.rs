@@ -224,6 +224,14 @@ fn run_end_to_end_writes_every_output() {
     .map(|k| stage(k))
     .sum();
     assert!(coupling <= g("flow_wall_time_s") * 1.001 + 1e-3);
+    // The flow phase's CPU seconds (Linux): at most its wall time on every core, plus the
+    // clock's 10 ms tick per iteration.
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get()) as f64;
+    let ticks = 0.01 * (g("flow_iterations") + 1.0);
+    if cfg!(target_os = "linux") {
+        assert!(g("flow_cpu_time_s") >= 0.0);
+        assert!(g("flow_cpu_time_s") <= g("flow_wall_time_s") * cores + ticks);
+    }
     assert!(g("sphere_balls_min") <= g("sphere_balls_median"));
     let total = g("remaining_mass_g")
         + g("drilled_mass_g")
@@ -562,7 +570,9 @@ fn results(dir: &Path) -> Vec<(String, Vec<u8>)> {
             if name == "summary.json" {
                 let mut v: serde_json::Value = serde_json::from_slice(&bytes).unwrap();
                 let m = v.as_object_mut().unwrap();
-                m.retain(|k, _| !(k.contains("seconds") || k.contains("wall_time")));
+                m.retain(|k, _| {
+                    !(k.contains("seconds") || k.contains("wall_time") || k.contains("cpu_time"))
+                });
                 bytes = serde_json::to_vec_pretty(&v).unwrap();
             }
             files.push((name, bytes));

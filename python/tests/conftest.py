@@ -50,7 +50,7 @@ def reference(cli, tiny_toml, tmp_path_factory) -> Path:
 
 
 # Fields of summary.json that measure the machine, not the simulation.
-WALL_FIELDS = {"wall_time_s", "flow_wall_time_s", "flow_stage_seconds"}
+WALL_FIELDS = {"wall_time_s", "flow_wall_time_s", "flow_cpu_time_s", "flow_stage_seconds"}
 
 
 def same_run(a: Path, b: Path, tables=("series.csv", "breaks.csv", "blocks.csv", "rings.csv", "produced.csv", "breakout.csv")):

@@ -15,6 +15,7 @@ use std::time::Instant;
 use glam::DVec3;
 use serde::Serialize;
 
+pub use crate::clock::process_cpu_seconds;
 use crate::dem::{
     box_walls, BallMaterial, BondMaterial, DemError, DemParams, Simulation, Stiffness,
 };
@@ -274,20 +275,6 @@ pub fn run_case_domain(
             balls_per_m3: n as f64 / volume,
         }),
     }))
-}
-
-/// CPU time of this process so far (s); `None` off Linux. It reads `/proc/self/stat`
-/// here, beside the wall clock, because [`run_case`] reports CPU seconds per step next to
-/// wall seconds per step over the same timed steps.
-pub fn process_cpu_seconds() -> Option<f64> {
-    let s = std::fs::read_to_string("/proc/self/stat").ok()?;
-    // Fields after the command name (which is in parentheses and may hold spaces).
-    let rest = &s[s.rfind(')')? + 2..];
-    let f: Vec<&str> = rest.split_whitespace().collect();
-    let utime: f64 = f.get(11)?.parse().ok()?;
-    let stime: f64 = f.get(12)?.parse().ok()?;
-    // USER_HZ is 100 on every Linux configuration in use.
-    Some((utime + stime) / 100.0)
 }
 
 /// Builds the benchmark specimen: the given packing (with walls at `bounds`, or at its

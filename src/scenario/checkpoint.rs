@@ -18,8 +18,8 @@ use crate::fsutil::write_atomic;
 pub const MAGIC: &[u8; 8] = b"SANDRUN\0";
 /// Version of the run checkpoint format (3: length and CRC-32 of the payload; 4: the
 /// coupling's block-porosity rule; 5: the sanding-onset rule and the grains produced per
-/// block sphere).
-pub const VERSION: u32 = 6;
+/// block sphere; 6: runs on MPI ranks; 7: the flow phase's CPU seconds).
+pub const VERSION: u32 = 7;
 /// magic, version, payload length (u64), CRC-32 of the payload (u32).
 const HEADER: usize = 8 + 4 + 8 + 4;
 

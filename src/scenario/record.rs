@@ -40,6 +40,8 @@ pub struct RunRecords {
     /// Wall-clock seconds and DEM steps of the coupled iterations (the flow phase).
     pub flow_wall_time: f64,
     pub flow_steps: u64,
+    /// CPU seconds of the process (all its threads) over the coupled iterations.
+    pub flow_cpu_time: f64,
 }
 
 /// The wall stresses `series.csv` carries for this scenario's specimen.

@@ -619,6 +619,7 @@ fn flow(
     let mut last_ring = None;
     while !c.finished() {
         let tick = Instant::now();
+        let cpu0 = crate::clock::process_cpu_seconds();
         // (`spec.sim` is stale on ranks other than 0; the records are not.)
         let steps0 = c
             .state
@@ -634,6 +635,9 @@ fn flow(
         let sps = (last.step - steps0) as f64 / tick.elapsed().as_secs_f64();
         rec.flow_wall_time += tick.elapsed().as_secs_f64();
         rec.flow_steps += last.step - steps0;
+        if let (Some(a), Some(b)) = (cpu0, crate::clock::process_cpu_seconds()) {
+            rec.flow_cpu_time += b - a;
+        }
         let it = c.state.iteration;
         let written = match &mut vtk {
             Some(vtk) => (|| {
@@ -757,6 +761,7 @@ fn summary(
         flow_start_time_s: c.map(|c| c.state.flow_start_time),
         flow_wall_time_s: Some(rec.flow_wall_time),
         flow_steps: Some(rec.flow_steps),
+        flow_cpu_time_s: crate::clock::process_cpu_seconds().map(|_| rec.flow_cpu_time),
         flow_stage_seconds: stages,
         sphere_balls_min: counts.first().copied(),
         sphere_balls_median: (!counts.is_empty()).then(|| {
