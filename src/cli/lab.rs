@@ -237,7 +237,14 @@ fn mkdir(dir: &Path) -> anyhow::Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))
 }
 
+/// Runs a lab command on a worker of its own thread pool (all cores, or `RAYON_NUM_THREADS`):
+/// from the main thread, every parallel loop of every step would be handed to the pool and
+/// waited for, which cost a fifth of a small specimen's CPU time in system calls.
 pub fn run(args: LabArgs) -> anyhow::Result<()> {
+    super::run::pool(None)?.install(|| run_in_pool(args))
+}
+
+fn run_in_pool(args: LabArgs) -> anyhow::Result<()> {
     let t0 = Instant::now();
     match args.test {
         LabCommand::Ucs(c) => single(&c, 0.0, t0),
