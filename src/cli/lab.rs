@@ -123,7 +123,8 @@ struct Common {
     #[arg(long)]
     seat_stress_mpa: Option<f64>,
     /// Before bonding, grow the balls with fewer than three contacts (floaters) by 2 % a
-    /// round under the seating stress until none is left or 50 rounds have run, as Potyondy
+    /// round under the seating stress until none is left, none can grow (none may pass the
+    /// largest radius) or 50 rounds have run, as Potyondy
     /// & Cundall's material genesis does (docs/physics.md §4.1 step 5). Off by default.
     #[arg(long)]
     eliminate_floaters: bool,

@@ -25,16 +25,18 @@ pub struct Floaters {
 /// `growth`, up to the packing's largest radius, and the packing is cycled back to
 /// equilibrium under its servo walls, until no ball has fewer than `min_contacts` contacts,
 /// no floater can grow, or `max_rounds` have run. The walls' servo keeps the seating stress.
-/// The balls are frictionless while they grow, as in the growth stages (with friction the
-/// pushed neighbours lock in a dilated state and lose contacts); their friction is restored
-/// afterwards. The count falls over many rounds and need not reach zero (docs/physics.md
-/// §4.1 gives the figures).
+/// The balls are frictionless while they grow (with friction the pushed neighbours lock in a
+/// dilated state and lose contacts); their friction is restored afterwards. The count falls
+/// over many rounds and need not reach zero: a floater within a factor `1 + growth` of the
+/// largest radius cannot grow (docs/physics.md §4.1 gives the figures). The outcome's counts
+/// use `min_contacts`; [`Specimen::floaters`] always counts below three, P&C's floater.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct FloaterElimination {
     /// A ball with fewer contacts (balls and walls) is a floater (Potyondy & Cundall: 3).
     pub min_contacts: u32,
-    /// Relative radius increase of every floater per round.
+    /// Relative radius increase of every floater per round, in [1e-4, 0.2] (a smaller one
+    /// would leave a radius unchanged in floating point, or nearly, for every round).
     pub growth: f64,
     /// Rounds at most; the outcome says how many floaters are left.
     pub max_rounds: usize,
@@ -62,10 +64,10 @@ impl FloaterElimination {
                 format!("must be in [1, 12], got {}", self.min_contacts),
             ));
         }
-        if !(self.growth > 0.0 && self.growth <= 0.2) {
+        if !(1e-4..=0.2).contains(&self.growth) {
             return Err(bad(
                 "floaters.growth",
-                format!("must be in (0, 0.2], got {}", self.growth),
+                format!("must be in [1e-4, 0.2], got {}", self.growth),
             ));
         }
         if !(1..=1000).contains(&self.max_rounds) {
@@ -81,9 +83,10 @@ impl FloaterElimination {
 /// What [`eliminate_floaters`] did.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct FloaterOutcome {
-    /// Rounds of growth (0: there were no floaters).
+    /// Rounds of growth (0: there were no floaters, or none could grow).
     pub rounds: usize,
-    /// Floaters before the first round and after the last.
+    /// Balls with fewer than `min_contacts` contacts before the first round and after
+    /// the last.
     pub before: usize,
     pub after: usize,
     /// Balls whose radius grew, and the largest factor any radius grew by.
@@ -110,8 +113,8 @@ impl Specimen {
 /// Removes floaters by radius increases (docs/physics.md §4.1 step 5; P&C 2004's floater
 /// elimination). Each round takes the balls with fewer than `p.min_contacts` contacts from
 /// the last equilibrium, multiplies their radii by `1 + p.growth` where that stays within
-/// the largest radius at the start (mass, inertia and stiffness follow `mat`,
-/// [`Simulation::set_radii`]), calls `after_resize` (which restores what a resize undoes,
+/// the largest radius at the start (every ball's mass, inertia and stiffness are reset
+/// from `mat` by [`Simulation::set_radii`]), calls `after_resize` (which restores what a resize undoes,
 /// such as density scaling or the time step), and cycles to `crit`, frictionless.
 /// Deterministic: floaters are found from the state alone, in ball order.
 pub fn eliminate_floaters(
@@ -193,4 +196,69 @@ pub fn eliminate_floaters(
     out.grown = growth.iter().filter(|&&g| g > 1.0).count();
     out.largest_growth = growth.iter().copied().fold(1.0, f64::max);
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Each parameter out of range is refused, naming its field and the allowed range.
+    #[test]
+    fn bad_parameters_name_the_field_and_the_range() {
+        assert!(FloaterElimination::default().validate().is_ok());
+        let cases = [
+            (
+                FloaterElimination {
+                    min_contacts: 0,
+                    ..Default::default()
+                },
+                "floaters.min_contacts",
+                "[1, 12]",
+            ),
+            (
+                FloaterElimination {
+                    min_contacts: 13,
+                    ..Default::default()
+                },
+                "floaters.min_contacts",
+                "[1, 12]",
+            ),
+            (
+                FloaterElimination {
+                    growth: 1e-17,
+                    ..Default::default()
+                },
+                "floaters.growth",
+                "[1e-4, 0.2]",
+            ),
+            (
+                FloaterElimination {
+                    growth: 0.3,
+                    ..Default::default()
+                },
+                "floaters.growth",
+                "[1e-4, 0.2]",
+            ),
+            (
+                FloaterElimination {
+                    growth: f64::NAN,
+                    ..Default::default()
+                },
+                "floaters.growth",
+                "[1e-4, 0.2]",
+            ),
+            (
+                FloaterElimination {
+                    max_rounds: 0,
+                    ..Default::default()
+                },
+                "floaters.max_rounds",
+                "[1, 1000]",
+            ),
+        ];
+        for (p, field, range) in cases {
+            let e = p.validate().unwrap_err().to_string();
+            assert!(e.contains(field) && e.contains(range), "{p:?}: {e}");
+        }
+    }
 }
