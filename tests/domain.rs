@@ -297,6 +297,11 @@ fn a_specimen_prepared_on_ranks_is_one_process_s() {
     // creeps, so its seating is cut short (the comparison holds at any step).
     g.porosity_tolerance = 0.05;
     g.criterion.max_steps = 3000;
+    // A round of floater elimination, which cycles on the ranks too.
+    g.floaters = Some(specimen::FloaterElimination {
+        max_rounds: 1,
+        ..Default::default()
+    });
     let prepare = move |comm: &Rc<dyn Comm>| -> Specimen {
         let mut spec = specimen::generate_on(&g, comm).unwrap();
         specimen::bond(&mut spec, &scn.bonding()).unwrap();
@@ -320,10 +325,15 @@ fn a_specimen_prepared_on_ranks_is_one_process_s() {
             .map(|r| (r.stage.clone(), r.steps, r.detail.clone()))
             .collect()
     };
-    // What the comparison covers: pilots ran, bonds were made and the hole was drilled.
+    // What the comparison covers: pilots ran, floaters grew, bonds were made and the hole
+    // was drilled.
     let want = log(&one);
     assert!(want[0].2.contains("pilots"), "{want:?}");
     assert!(want.iter().any(|r| r.0 == "bonding") && want.iter().any(|r| r.0 == "drilling"));
+    assert!(
+        want.iter().any(|r| r.0 == "floaters" && r.1 > 0),
+        "{want:?}"
+    );
     let split = on_ranks(2, move |comm| {
         let s = prepare(&comm);
         (comm.rank() == 0).then(|| (s.sim.state_hash(), log(&s)))

@@ -8,7 +8,13 @@ its seeds of
 - the envelope (run.sh, `sanding lab envelope --json`): UCS, E50, nu, c and phi, for the seeds
   whose envelope has finished.
 Prints two Markdown tables and writes summary.csv beside this script; with --docs, also puts
-the tables into docs/lab.md between its table2-study markers."""
+the tables into docs/lab.md between its table2-study markers, and fills in every figure the
+page's prose quotes from the study: `<!--f READING.KEY-->…<!--/f-->` is replaced by the mean of
+KEY (a column of summary.csv without its _mean suffix, or KEY_min / KEY_max) over READING's
+seeds, to 3 significant figures; `<!--f A.KEY/B.KEY-->` by the ratio of two means, to 2;
+`<!--f EXPR:FMT-->` formats with the Python format FMT (for example `.0f`; `%.0f` shows a share
+in per cent). A figure the data
+do not yet give (a reading without envelopes) is refused, naming the marker."""
 import csv
 import glob
 import json
@@ -118,6 +124,34 @@ if "--docs" in sys.argv[1:]:
         page = f.read()
     begin, end = "<!-- table2-study:begin -->\n", "\n<!-- table2-study:end -->"
     a, b = page.index(begin) + len(begin), page.index(end)
+    page = page[:a] + text + page[b:]
+    rows = {line["reading"]: line for line in out}
+
+    def value(term):
+        reading, key = term.rsplit(".", 1) if "." in term else ("", "")
+        if reading not in rows:
+            sys.exit(f"docs/lab.md: figure marker names an unknown reading: {term!r}")
+        line = rows[reading]
+        v = line.get(key if key.endswith(("_min", "_max")) else key + "_mean", NAN)
+        if not isinstance(v, float) or math.isnan(v):
+            sys.exit(f"docs/lab.md: figure marker {term!r} has no value yet")
+        return v
+
+    def figure(m):
+        expr, _, fmt = m.group(1).strip().partition(":")
+        terms = expr.split("/")
+        v = value(terms[0]) / value(terms[1]) if len(terms) == 2 else value(expr)
+        if fmt.startswith("%"):  # a share shown in per cent
+            shown = format(100 * v, fmt[1:])
+        elif fmt:
+            shown = format(v, fmt)
+        else:
+            digits = 2 if len(terms) == 2 else 3
+            shown = f"{float(f'{v:.{digits}g}'):,}"
+            shown = shown[:-2] if shown.endswith(".0") else shown
+        return f"<!--f {m.group(1).strip()}-->{shown}<!--/f-->"
+
+    page = re.sub(r"<!--f (.+?)-->.*?<!--/f-->", figure, page, flags=re.S)
     with open(docs + ".tmp", "w") as f:
-        f.write(page[:a] + text + page[b:])
+        f.write(page)
     os.replace(docs + ".tmp", docs)
