@@ -44,8 +44,8 @@ def load(path):
 
 
 RUNS = [
-    ("old", "default build before the MPI work, 2 threads"),
-    ("new", "default build with it, 2 threads"),
+    ("old", "default build of e9407a1, 2 threads"),
+    ("new", "default build of b6c5e7b, 2 threads"),
     ("mpi1x2", "`mpirun --bind-to none -np 1`, 2 threads"),
     ("mpi2x1", "`mpirun -np 2`, 1 thread each"),
     ("liggghts", "LIGGGHTS, `mpirun -np 2`"),

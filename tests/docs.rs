@@ -357,3 +357,20 @@ fn mpi_cost_and_scaling_figures_are_the_scripts_output() {
          docs/mpi-rounds.jsonl"
     );
 }
+
+/// The Table 2 study's tables in docs/lab.md, the figures its prose quotes and its
+/// `summary.csv` are what `summarise.py` makes of the committed JSON files (skipped without
+/// python3, unless `CI` is set).
+#[test]
+fn table2_study_figures_are_the_scripts_output() {
+    let out = std::process::Command::new("python3")
+        .arg(root().join("docs/lab/table2-study/summarise.py"))
+        .arg("--check")
+        .current_dir(root())
+        .output();
+    match out {
+        Ok(o) => assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr)),
+        Err(e) if std::env::var_os("CI").is_none() => eprintln!("skipped: python3 not found ({e})"),
+        Err(e) => panic!("python3 not found ({e}), and CI is set"),
+    }
+}

@@ -11,12 +11,15 @@ Prints two Markdown tables and writes summary.csv beside this script; with --doc
 the tables into docs/lab.md between its table2-study markers, and fills in every figure the
 page's prose quotes from the study: `<!--f READING.KEY-->…<!--/f-->` is replaced by the mean of
 KEY (a column of summary.csv without its _mean suffix, or KEY_min / KEY_max) over READING's
-seeds, to 3 significant figures; `<!--f A.KEY/B.KEY-->` by the ratio of two means, to 2;
+seeds, to 3 significant figures; `<!--f A.KEY/B.KEY-->` by the ratio of two (either may be a
+number), to 2;
 `<!--f EXPR:FMT-->` formats with the Python format FMT (for example `.0f`; `%.0f` shows a share
 in per cent). A figure the data
-do not yet give (a reading without envelopes) is refused, naming the marker."""
+do not yet give (a reading without envelopes) is refused, naming the marker. With --check it
+writes nothing and fails if summary.csv or docs/lab.md differ from what the files give."""
 import csv
 import glob
+import io
 import json
 import math
 import os
@@ -63,12 +66,14 @@ for path in sorted(glob.glob(os.path.join(here, "specimens", "*-seed*.json"))):
         "coordination": s["coordination"],
         # Written by builds that counted floaters; NaN (shown as –) for older files.
         "floater_share": s.get("floater_share", NAN),
+        "contact_free_share": s.get("contact_free_share", NAN),
         "unbonded_share": s["unbonded_share"],
         "hole_wall_unbonded_share": s["hole_wall_unbonded_share"],
         "build": s.get("build", "unrecorded"),
     })
 
-SPECIMEN_KEYS = ["porosity", "coordination", "floater_share", "unbonded_share", "hole_wall_unbonded_share"]
+SPECIMEN_KEYS = ["porosity", "coordination", "floater_share", "contact_free_share",
+                 "unbonded_share", "hole_wall_unbonded_share"]
 ENVELOPE_KEYS = ["ucs_mpa", "e50_gpa", "nu", "c_mpa", "phi_deg"]
 
 
@@ -100,9 +105,9 @@ for name in order:
             + f" | {peaked}, by {line['peak_strain_pct_max']:.2g} % | {line['envelope_builds']} |")
 
 text = "\n".join([
-    "| reading | seeds | porosity | coordination | floaters (< 3 contacts) | unbonded "
-    "| unbonded at an 8 mm hole's wall |",
-    "|---|---|---|---|---|---|---|",
+    "| reading | seeds | porosity | coordination | floaters (< 3 contacts) | touching nothing "
+    "| unbonded | unbonded at an 8 mm hole's wall |",
+    "|---|---|---|---|---|---|---|---|",
     *tables["specimens"],
     "",
     "| reading | seeds | UCS (MPa) | E50 (GPa) | ν | c (MPa) | φ (°) "
@@ -110,15 +115,31 @@ text = "\n".join([
     "|---|---|---|---|---|---|---|---|---|",
     *tables["envelopes"],
 ])
-print(text)
+check = "--check" in sys.argv[1:]
+if not check:
+    print(text)
 
-with open(os.path.join(here, "summary.csv.tmp"), "w", newline="") as f:
-    w = csv.DictWriter(f, fieldnames=list(out[0].keys()))
-    w.writeheader()
-    w.writerows(out)
-os.replace(os.path.join(here, "summary.csv.tmp"), os.path.join(here, "summary.csv"))
 
-if "--docs" in sys.argv[1:]:
+def write(path, content):
+    """Atomically, or with --check only compared with what is there."""
+    if check:
+        with open(path, newline="") as f:
+            if f.read() != content:
+                sys.exit(f"{os.path.relpath(path)} is not what the study's files give: "
+                         "run python3 docs/lab/table2-study/summarise.py --docs")
+        return
+    with open(path + ".tmp", "w", newline="") as f:
+        f.write(content)
+    os.replace(path + ".tmp", path)
+
+
+buf = io.StringIO(newline="")
+w = csv.DictWriter(buf, fieldnames=list(out[0].keys()))
+w.writeheader()
+w.writerows(out)
+write(os.path.join(here, "summary.csv"), buf.getvalue())
+
+if "--docs" in sys.argv[1:] or check:
     docs = os.path.join(here, "..", "..", "lab.md")
     with open(docs) as f:
         page = f.read()
@@ -128,6 +149,10 @@ if "--docs" in sys.argv[1:]:
     rows = {line["reading"]: line for line in out}
 
     def value(term):
+        try:
+            return float(term)  # a number, such as a target: 21.6/as-read.ucs_mpa
+        except ValueError:
+            pass
         reading, key = term.rsplit(".", 1) if "." in term else ("", "")
         if reading not in rows:
             sys.exit(f"docs/lab.md: figure marker names an unknown reading: {term!r}")
@@ -152,6 +177,4 @@ if "--docs" in sys.argv[1:]:
         return f"<!--f {m.group(1).strip()}-->{shown}<!--/f-->"
 
     page = re.sub(r"<!--f (.+?)-->.*?<!--/f-->", figure, page, flags=re.S)
-    with open(docs + ".tmp", "w") as f:
-        f.write(page)
-    os.replace(docs + ".tmp", docs)
+    write(docs, page)
