@@ -22,6 +22,10 @@ pub(crate) struct MoveWatch {
     /// Balls flagged by the last step.
     pub(crate) count: u64,
     pub(crate) armed: bool,
+    /// Spare arrays a re-sort fills and swaps in, so that it allocates nothing once warm.
+    spare_origin: Vec<DVec3>,
+    spare_limit2: Vec<f64>,
+    spare_moved: Vec<AtomicBool>,
 }
 
 impl Clone for MoveWatch {
@@ -121,12 +125,24 @@ impl MoveWatch {
         if !self.armed {
             return;
         }
-        self.origin = order.iter().map(|&o| self.origin[o as usize]).collect();
-        self.limit2 = order.iter().map(|&o| self.limit2[o as usize]).collect();
-        self.moved = order
-            .iter()
-            .map(|&o| AtomicBool::new(self.moved[o as usize].load(Ordering::Relaxed)))
-            .collect();
+        self.spare_origin.clear();
+        self.spare_origin
+            .extend(order.iter().map(|&o| self.origin[o as usize]));
+        std::mem::swap(&mut self.origin, &mut self.spare_origin);
+        self.spare_limit2.clear();
+        self.spare_limit2
+            .extend(order.iter().map(|&o| self.limit2[o as usize]));
+        std::mem::swap(&mut self.limit2, &mut self.spare_limit2);
+        self.spare_moved
+            .resize_with(order.len(), AtomicBool::default);
+        self.spare_moved.truncate(order.len());
+        for (m, &o) in self.spare_moved.iter().zip(order) {
+            m.store(
+                self.moved[o as usize].load(Ordering::Relaxed),
+                Ordering::Relaxed,
+            );
+        }
+        std::mem::swap(&mut self.moved, &mut self.spare_moved);
     }
 
     /// Ball `i`'s origin, squared distance and flag, when armed (a ball moving to another
@@ -161,5 +177,27 @@ impl MoveWatch {
     pub(crate) fn rewatch(&mut self, i: usize, origin: DVec3) {
         self.origin[i] = origin;
         *self.moved[i].get_mut() = false;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A re-sort carries each ball's origin, distance and flag to its new slot, and so does
+    /// a second one into the arrays the first left spare.
+    #[test]
+    fn permute_carries_every_entry_along() {
+        let mut w = MoveWatch::default();
+        let origins = [DVec3::X, DVec3::Y, DVec3::Z];
+        w.arm(3, origins.into_iter(), [1.0, 2.0, 3.0].into_iter());
+        w.view().unwrap().test(1, DVec3::new(0.0, 9.0, 0.0)); // ball 1 moved beyond √2
+        let at = |w: &MoveWatch| -> Vec<_> { (0..3).map(|i| w.entry(i).unwrap()).collect() };
+        let before = at(&w);
+        w.permute(&[2, 0, 1]);
+        assert_eq!(at(&w), [before[2], before[0], before[1]]);
+        assert!(at(&w)[2].2, "the moved ball's flag went with it");
+        w.permute(&[1, 2, 0]);
+        assert_eq!(at(&w), before);
     }
 }

@@ -190,9 +190,18 @@ pub fn reproduce(out: &Path, o: &ReproduceOptions) -> Result<PathBuf, RunError> 
             }
             continue;
         }
+        if state == CaseState::Foreign {
+            let d = dir.display();
+            return Err(RunError::Refused(format!(
+                "{name}: {d} holds an unfinished run of another scenario (its scenario.toml is \
+                 not this case's: another --fraction, --quick, --material or seed, or another \
+                 build); continue it with `sanding resume {d}`, or move it away, and run again"
+            )));
+        }
         if state == CaseState::Other && dir.exists() {
-            std::fs::remove_dir_all(&dir)
-                .map_err(|e| RunError::Refused(format!("{}: {e}", dir.display())))?;
+            // A run that stopped before its first checkpoint: cleared under its lock, so a
+            // process still preparing it is not cut short.
+            crate::scenario::run::clear_unstarted(&dir)?;
         }
         let t = Instant::now();
         let opts = RunOptions {
@@ -205,7 +214,14 @@ pub fn reproduce(out: &Path, o: &ReproduceOptions) -> Result<PathBuf, RunError> 
             if std::env::var_os("SANDING_QUIET").is_none() {
                 eprintln!("[reproduce] {name}: continuing from its checkpoint");
             }
-            resume(&dir, &opts)
+            // Only the previous checkpoint is left after a stop between a save's renames.
+            let (newest, previous) = crate::scenario::checkpoint::paths(&dir);
+            let checkpoint = if !newest.exists() && previous.exists() {
+                crate::scenario::checkpoint::Which::Previous
+            } else {
+                crate::scenario::checkpoint::Which::Newest
+            };
+            resume(&dir, &RunOptions { checkpoint, ..opts })
         } else {
             run(&s, &dir, &opts)
         };
@@ -305,8 +321,9 @@ pub enum CaseState {
     /// A run of this very scenario (same `scenario.toml`) stopped with a checkpoint, or a
     /// sweep of it with some runs finished or checkpointed: `sanding resume` continues it.
     Interrupted,
-    /// Absent, or anything else (another scenario, a crash before the first checkpoint):
-    /// removed and run afresh.
+    /// A checkpoint or a finished sweep run of another scenario: refused, never removed.
+    Foreign,
+    /// Absent, or a run that stopped before its first checkpoint: cleared and run afresh.
     Other,
 }
 
@@ -316,16 +333,16 @@ pub fn case_state(dir: &Path, s: &Scenario) -> CaseState {
         return CaseState::Done;
     }
     let same = std::fs::read_to_string(dir.join("scenario.toml")).is_ok_and(|t| t == s.to_toml());
-    let started = |d: &Path| d.join("checkpoint.bin").exists() || d.join("summary.json").exists();
-    let resumable = if s.sweep.is_some() {
-        sub_runs(dir).iter().any(|d| started(d))
-    } else {
-        dir.join("checkpoint.bin").exists()
+    let checkpointed = |d: &Path| {
+        let (newest, previous) = crate::scenario::checkpoint::paths(d);
+        newest.exists() || previous.exists()
     };
-    if same && resumable {
-        CaseState::Interrupted
-    } else {
-        CaseState::Other
+    let started = |d: &Path| checkpointed(d) || d.join("summary.json").exists();
+    let resumable = checkpointed(dir) || sub_runs(dir).iter().any(|d| started(d));
+    match (resumable, same) {
+        (true, true) => CaseState::Interrupted,
+        (true, false) => CaseState::Foreign,
+        (false, _) => CaseState::Other,
     }
 }
 
@@ -1317,7 +1334,8 @@ mod tests {
     }
 
     /// A case folder is continued only when it holds a checkpoint (a sweep: a started run)
-    /// of the very scenario that would run; anything else is run afresh.
+    /// of the very scenario that would run; one of another scenario is left alone; anything
+    /// else is run afresh.
     #[test]
     fn case_state_continues_only_the_same_interrupted_scenario() {
         let root = std::env::temp_dir().join(format!("sanding-repro-state-{}", std::process::id()));
@@ -1336,11 +1354,21 @@ mod tests {
             CaseState::Other,
             "no checkpoint yet"
         );
+        write(d.join("checkpoint.prev.bin"), "x");
+        assert_eq!(
+            case_state(&d, &single),
+            CaseState::Interrupted,
+            "a stop between the renames of a checkpoint's save"
+        );
         write(d.join("checkpoint.bin"), "x");
         assert_eq!(case_state(&d, &single), CaseState::Interrupted);
         let mut other = single.clone();
         other.run.seed += 1;
-        assert_eq!(case_state(&d, &other), CaseState::Other, "another scenario");
+        assert_eq!(
+            case_state(&d, &other),
+            CaseState::Foreign,
+            "another scenario"
+        );
         write(d.join("summary.json"), "{}");
         assert_eq!(case_state(&d, &single), CaseState::Done);
 
@@ -1349,6 +1377,9 @@ mod tests {
         assert_eq!(case_state(&d, &sweep), CaseState::Other, "no run started");
         write(d.join("p0_mpa=0.1").join("checkpoint.bin"), "x");
         assert_eq!(case_state(&d, &sweep), CaseState::Interrupted);
+        let mut other = sweep.clone();
+        other.run.seed += 1;
+        assert_eq!(case_state(&d, &other), CaseState::Foreign, "another sweep");
         let _ = std::fs::remove_dir_all(&root);
     }
 

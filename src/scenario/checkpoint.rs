@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 use super::record::RunRecords;
 use super::run::RunError;
 use crate::coupling::CouplingState;
-use crate::fsutil::write_atomic;
+use crate::fsutil::write_atomic_with;
 
 /// The first bytes of every run checkpoint.
 pub const MAGIC: &[u8; 8] = b"SANDRUN\0";
@@ -112,18 +112,20 @@ pub enum Which {
 }
 
 /// Writes `c` as the newest checkpoint of `dir`, keeping the one it replaces as
-/// [`PREVIOUS`]. Each rename is atomic, so at every moment at least one whole checkpoint is
-/// on disk.
+/// [`PREVIOUS`]. The new one is written and synced under a temporary name first; only then
+/// is the newest renamed to [`PREVIOUS`] and the new one to [`FILE`]. So at every moment at
+/// least one whole checkpoint is on disk, and [`FILE`] is missing only between two renames
+/// (a full disk leaves both old ones as they were).
 pub fn save(dir: &Path, c: &Checkpoint) -> Result<(), RunError> {
     let (newest, previous) = paths(dir);
     let bytes = seal(&postcard::to_allocvec(c).expect("a checkpoint serialises"));
-    if newest.exists() {
-        std::fs::rename(&newest, &previous).map_err(|source| RunError::Io {
-            path: newest.display().to_string(),
-            source,
-        })?;
-    }
-    write_atomic(&newest, &bytes).map_err(|source| RunError::Io {
+    let keep_newest = || {
+        if newest.exists() {
+            std::fs::rename(&newest, &previous)?;
+        }
+        Ok(())
+    };
+    write_atomic_with(&newest, &bytes, keep_newest).map_err(|source| RunError::Io {
         path: newest.display().to_string(),
         source,
     })

@@ -298,7 +298,12 @@ fn lock_folder(dir: &Path) -> Result<std::fs::File, RunError> {
 /// holding an unfinished run without a checkpoint (stopped during preparation) is let
 /// through, to be cleared once its lock is held.
 fn refuse_non_empty(out: &Path, force: bool) -> Result<(), RunError> {
-    if !out.exists() || std::fs::read_dir(out).map_err(io(out))?.next().is_none() {
+    // A folder holding only a lock (one cleared by `clear_unstarted`) counts as empty.
+    if !out.exists()
+        || std::fs::read_dir(out)
+            .map_err(io(out))?
+            .all(|e| e.is_ok_and(|e| e.file_name() == ".lock"))
+    {
         return Ok(());
     }
     let d = out.display();
@@ -343,6 +348,21 @@ fn clear_unfinished(dir: &Path) -> Result<(), RunError> {
     Ok(())
 }
 
+/// Clears a run folder that stopped before its first checkpoint, under its lock: a folder
+/// another process is writing is refused, not removed, and one holding a checkpoint or a
+/// finished run is refused too. The lock file stays; `run` then takes the folder as empty.
+pub(crate) fn clear_unstarted(dir: &Path) -> Result<(), RunError> {
+    let (newest, previous) = checkpoint::paths(dir);
+    if newest.exists() || previous.exists() || dir.join("summary.json").exists() {
+        return Err(RunError::Refused(format!(
+            "{}: holds a checkpoint or a finished run; it is not cleared",
+            dir.display()
+        )));
+    }
+    let _lock = lock_folder(dir)?;
+    clear_unfinished(dir)
+}
+
 /// Continues the run in `dir` from its last checkpoint (for a sweep: every unfinished case).
 pub fn resume(dir: &Path, opts: &RunOptions) -> Result<RunSummary, RunError> {
     resume_on(dir, opts, &(Rc::new(Alone) as Rc<dyn Comm>))
@@ -376,7 +396,7 @@ pub fn resume_on(
                     1
                 } else {
                     if d.exists() {
-                        std::fs::remove_dir_all(&d).map_err(io(&d))?;
+                        clear_unstarted(&d)?;
                     }
                     2
                 }])
@@ -788,4 +808,42 @@ fn finish(scn: &Scenario, dir: &Path, s: &RunSummary, log: &Log) -> Result<(), R
         dir.display()
     ));
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `clear_unstarted` empties a folder stopped before its first checkpoint (but for its
+    /// lock, after which a run takes it as empty), refuses one whose lock another writer
+    /// holds, and never touches a checkpoint or a finished run.
+    #[test]
+    fn clearing_an_unstarted_folder_respects_locks_and_checkpoints() {
+        let dir = std::env::temp_dir().join(format!("sanding-clear-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(dir.join("vtk")).unwrap();
+        std::fs::write(dir.join("scenario.toml"), "x").unwrap();
+        let held = lock_folder(&dir).unwrap();
+        let e = clear_unstarted(&dir).unwrap_err().to_string();
+        assert!(e.contains("another sanding process"), "{e}");
+        assert!(
+            dir.join("scenario.toml").exists(),
+            "refused, nothing removed"
+        );
+        drop(held);
+        clear_unstarted(&dir).unwrap();
+        let left: Vec<_> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        assert_eq!(left, [".lock"]);
+        refuse_non_empty(&dir, false).unwrap();
+        for kept in ["checkpoint.prev.bin", "summary.json"] {
+            std::fs::write(dir.join(kept), "x").unwrap();
+            assert!(clear_unstarted(&dir).is_err(), "{kept}");
+            assert!(dir.join(kept).exists(), "{kept}");
+            std::fs::remove_file(dir.join(kept)).unwrap();
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }
