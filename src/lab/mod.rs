@@ -803,6 +803,8 @@ pub fn compression_test_on(prep: &Prepared, p: &TestParams) -> Result<TestResult
     }
     let side_wall = side(&spec);
     let broken_before = spec.sim.broken().by_load();
+    // The strain fits hold ball indices from here on, so the balls keep their memory slots.
+    spec.sim.set_reorder_every(0);
     let pos0 = spec.sim.particles.pos.clone();
     let core = core_balls(&spec, &pos0, r0, sp.r_max);
     let per_sample = ((p.sample_strain / (p.strain_rate * dt)).round() as u64).max(1);
