@@ -563,3 +563,84 @@ fn eliminating_floaters_bonds_more_balls() {
     assert!(share(&grown, "unbonded_share") < share(&plain, "unbonded_share"));
     assert!(share(&grown, "porosity") < share(&plain, "porosity"));
 }
+
+/// Bad options are refused before any specimen is made, naming the option and its range,
+/// with a non-zero exit.
+#[test]
+fn bad_options_are_refused_naming_the_option() {
+    let cases: &[(&[&str], &str)] = &[
+        (
+            &["envelope", "--confining", "10,5"],
+            "--confining: the confinements must be strictly ascending",
+        ),
+        (
+            &["envelope", "--confining", "5"],
+            "--confining: at least 2 confinements",
+        ),
+        (
+            &["envelope", "--confining", "0,nan"],
+            "each confinement must be in [0, 1000] MPa",
+        ),
+        (
+            &["triaxial", "--confining", "inf"],
+            "--confining must be in [0, 1000] MPa",
+        ),
+        (
+            &["ucs", "--strain-rate", "inf"],
+            "--strain-rate must be in (0, 1000]",
+        ),
+        (
+            &["ucs", "--strain-cap-pct", "0"],
+            "--strain-cap-pct must be in (0, 100]",
+        ),
+        (
+            &["ucs", "--bond-fraction", "1.5"],
+            "--bond-fraction must be in [0, 1]",
+        ),
+        (
+            &["ucs", "--bond-radius-multiplier", "1,0.5"],
+            "--bond-radius-multiplier must be LO,HI",
+        ),
+        (
+            &["ucs", "--radius-mm=-3"],
+            "--radius-mm must be in (0, 1000] mm",
+        ),
+        (
+            &["calibrate", "--small", "--target-nu=-5"],
+            "the poisson_ratio target must be in (-1, 0.5)",
+        ),
+        (
+            &["calibrate", "--small", "--table1", "--tolerance=-1"],
+            "the tolerance must be in (0, 1)",
+        ),
+        (
+            &[
+                "calibrate",
+                "--small",
+                "--target-c-mpa",
+                "4",
+                "--envelope-confining",
+                "0",
+            ],
+            "at least two confinements",
+        ),
+    ];
+    for (args, want) in cases {
+        // Not quiet, so that a specimen made before the refusal would show in the log.
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_sanding"))
+            .arg("lab")
+            .args(*args)
+            .env_remove("SANDING_QUIET")
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            !out.status.success() && err.contains(want),
+            "{args:?}: {err}"
+        );
+        assert!(
+            !err.contains("[generation]"),
+            "{args:?} made a specimen first: {err}"
+        );
+    }
+}

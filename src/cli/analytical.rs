@@ -298,9 +298,16 @@ impl RisnesArgs {
     }
 }
 
+/// The most points a closed-form profile or map is sampled at (a million keeps its CSV
+/// within tens of megabytes).
+const MAX_POINTS: usize = 1_000_000;
+
 fn risnes(args: RisnesArgs) -> Result<()> {
-    if args.points < 2 {
-        bail!("--points must be at least 2 (got {})", args.points);
+    if !(2..=MAX_POINTS).contains(&args.points) {
+        bail!(
+            "--points must be in [2, {MAX_POINTS}] (got {})",
+            args.points
+        );
     }
     let input = args.input();
     let sol = match input.solve() {
@@ -396,13 +403,26 @@ fn kirsch(args: KirschArgs) -> Result<()> {
             num(args.hole.ri)
         );
     }
-    if args.r_points < 2 {
-        bail!("--r-points must be at least 2 (got {})", args.r_points);
-    }
-    if !(args.theta_step > 0.0 && args.theta_step <= 360.0) {
+    if !(2..=MAX_POINTS).contains(&args.r_points) {
         bail!(
-            "--theta-step must be in (0, 360] deg (got {} deg)",
+            "--r-points must be in [2, {MAX_POINTS}] (got {})",
+            args.r_points
+        );
+    }
+    if !(args.theta_step >= 1e-3 && args.theta_step <= 360.0) {
+        bail!(
+            "--theta-step must be in [0.001, 360] deg (got {} deg)",
             num(args.theta_step)
+        );
+    }
+    let cells = (360.0 / args.theta_step).ceil() * args.r_points as f64;
+    if cells > MAX_POINTS as f64 * 10.0 {
+        bail!(
+            "--r-points {} with --theta-step {} deg makes a map of {cells:.3e} points, more \
+             than {:.0e}: take fewer radii or a coarser step",
+            args.r_points,
+            num(args.theta_step),
+            MAX_POINTS as f64 * 10.0
         );
     }
     let mc = input.strength();
@@ -459,8 +479,11 @@ fn json_num(x: f64) -> serde_json::Value {
 }
 
 fn anisotropic(args: AnisotropicArgs) -> Result<()> {
-    if args.points < 2 {
-        bail!("--points must be at least 2 (got {})", args.points);
+    if !(2..=MAX_POINTS).contains(&args.points) {
+        bail!(
+            "--points must be in [2, {MAX_POINTS}] (got {})",
+            args.points
+        );
     }
     let input = args.hole.anisotropic();
     input

@@ -262,8 +262,8 @@ fn packing_bench(a: BenchArgs, comm: Option<Rc<dyn Comm>>) -> anyhow::Result<()>
     if a.steps == 0 {
         bail!("--steps must be at least 1");
     }
-    if a.particles == 0 {
-        bail!("--particles must be at least 1");
+    if !(1..=20_000_000).contains(&a.particles) {
+        bail!("--particles must be in [1, 2e7] (got {})", a.particles);
     }
     if a.threads == Some(0) {
         bail!("--threads must be at least 1");

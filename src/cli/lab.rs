@@ -207,15 +207,28 @@ struct CalibrateArgs {
     common: Common,
 }
 
-fn list_mpa(s: &str) -> anyhow::Result<Vec<f64>> {
-    s.split(',')
-        .map(|t| {
-            t.trim()
-                .parse::<f64>()
-                .map(|v| v * 1e6)
-                .with_context(|| format!("expected comma-separated numbers (MPa), got {s:?}"))
-        })
-        .collect()
+/// The confinements of an envelope, `option` naming where they came from: at least
+/// `at_least`, each in [0, 1000] MPa, strictly ascending (a Mohr–Coulomb fit needs distinct
+/// points).
+fn list_mpa(option: &str, s: &str, at_least: usize) -> anyhow::Result<Vec<f64>> {
+    let v = s
+        .split(',')
+        .map(|t| t.trim().parse::<f64>())
+        .collect::<Result<Vec<f64>, _>>()
+        .with_context(|| format!("{option}: expected comma-separated numbers (MPa), got {s:?}"))?;
+    anyhow::ensure!(
+        v.len() >= at_least,
+        "{option}: at least {at_least} confinements are needed, got {s:?}"
+    );
+    anyhow::ensure!(
+        v.iter().all(|x| (0.0..=1000.0).contains(x)),
+        "{option}: each confinement must be in [0, 1000] MPa, got {s:?}"
+    );
+    anyhow::ensure!(
+        v.windows(2).all(|w| w[0] < w[1]),
+        "{option}: the confinements must be strictly ascending, got {s:?}"
+    );
+    Ok(v.into_iter().map(|x| x * 1e6).collect())
 }
 
 impl Common {
@@ -280,15 +293,15 @@ fn run_in_pool(args: LabArgs) -> anyhow::Result<()> {
     match args.test {
         LabCommand::Ucs(c) => single(&c, 0.0, t0),
         LabCommand::Triaxial(t) => {
-            if t.confining.is_nan() || t.confining < 0.0 {
-                bail!("--confining must be >= 0 MPa");
+            if !(0.0..=1000.0).contains(&t.confining) {
+                bail!("--confining must be in [0, 1000] MPa, got {}", t.confining);
             }
             single(&t.common, t.confining * 1e6, t0)
         }
         LabCommand::Specimen(a) => specimen(&a),
         LabCommand::Envelope(e) => {
             let p = e.common.params()?;
-            let conf = list_mpa(&e.confining)?;
+            let conf = list_mpa("--confining", &e.confining, 2)?;
             let env = envelope(&p, &conf)?;
             if e.common.json {
                 println!("{}", serde_json::to_string(&env)?);
@@ -378,7 +391,7 @@ fn run_in_pool(args: LabArgs) -> anyhow::Result<()> {
                 base,
                 targets,
                 params,
-                confinements: list_mpa(&a.envelope_confining)?,
+                confinements: list_mpa("--envelope-confining", &a.envelope_confining, 1)?,
                 max_evals: a.max_evals,
                 tolerance: a.tolerance,
                 seeds: a.seeds.get()?.unwrap_or_default(),

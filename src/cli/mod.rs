@@ -95,6 +95,9 @@ pub fn stop_token() -> sanding::cancel::Cancel {
     token
 }
 
+/// The most seeds one command takes (an ensemble of more is a batch of batches).
+pub const MAX_SEEDS: u64 = 10_000;
+
 /// `--seeds N | --seed-list K,K,...`, shared by `run`, `reproduce` and `lab calibrate`
 /// (each command's help says what it does with them).
 #[derive(Debug, clap::Args)]
@@ -113,7 +116,10 @@ impl SeedArgs {
     pub fn get(&self) -> anyhow::Result<Option<Vec<u64>>> {
         use anyhow::Context;
         if let Some(n) = self.seeds {
-            anyhow::ensure!(n >= 1, "--seeds must be at least 1");
+            anyhow::ensure!(
+                (1..=MAX_SEEDS).contains(&n),
+                "--seeds must be in [1, {MAX_SEEDS}] (got {n})"
+            );
             return Ok(Some((1..=n).collect()));
         }
         self.seed_list
@@ -124,6 +130,14 @@ impl SeedArgs {
                     .collect::<Result<Vec<_>, _>>()
                     .with_context(|| {
                         format!("--seed-list: expected comma-separated seeds, got {l:?}")
+                    })
+                    .and_then(|s| {
+                        anyhow::ensure!(
+                            s.len() as u64 <= MAX_SEEDS,
+                            "--seed-list holds {} seeds, more than {MAX_SEEDS}",
+                            s.len()
+                        );
+                        Ok(s)
                     })
             })
             .transpose()

@@ -93,6 +93,14 @@ pub fn run(a: ReproduceArgs) -> anyhow::Result<()> {
         }
         return Ok(());
     }
+    if a.results_table || a.report_only {
+        anyhow::ensure!(
+            a.out.is_dir(),
+            "--out {}: no such folder; --results-table and --report-only read a reproduction's \
+             folder",
+            a.out.display()
+        );
+    }
     if a.results_table {
         let report = a.out.join("report.md");
         let report = report.to_string_lossy();
@@ -111,6 +119,7 @@ pub fn run(a: ReproduceArgs) -> anyhow::Result<()> {
     }
     let seeds = a.seeds.get()?;
     anyhow::ensure!(a.jobs >= 1, "--jobs must be at least 1");
+    anyhow::ensure!(a.threads != Some(0), "--threads must be at least 1");
     let ensemble = seeds.is_some() || !sanding::reproduce::ensemble::seed_trees(&a.out).is_empty();
     if a.report_only {
         let p = if ensemble {

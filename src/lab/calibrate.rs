@@ -498,9 +498,44 @@ pub fn calibrate(cp: &CalibrateParams) -> Result<Calibration, LabError> {
     if targets.is_empty() {
         return Err(LabError::Invalid("calibrate: no targets".into()));
     }
-    if targets.iter().any(|&(_, t)| t == 0.0 || !t.is_finite()) {
+    // What each target can be: E, UCS and c positive, ν in (-1, 0.5), φ in (0, 90)°.
+    const RANGES: [(f64, f64); 5] = [
+        (0.0, f64::MAX),
+        (-1.0, 0.5),
+        (0.0, f64::MAX),
+        (0.0, f64::MAX),
+        (0.0, 90.0),
+    ];
+    for &(k, t) in &targets {
+        let (lo, hi) = RANGES[k];
+        if !(t > lo && t < hi) || t == 0.0 {
+            let range = if hi == f64::MAX {
+                "> 0".to_string()
+            } else {
+                format!("in ({lo}, {hi}), not 0")
+            };
+            return Err(LabError::Invalid(format!(
+                "calibrate: the {} target must be {range}, got {t}",
+                NAMES[k]
+            )));
+        }
+    }
+    if !(cp.tolerance > 0.0 && cp.tolerance < 1.0) {
+        return Err(LabError::Invalid(format!(
+            "calibrate: the tolerance must be in (0, 1), got {}",
+            cp.tolerance
+        )));
+    }
+    let fitted = cp.targets.cohesion.is_some() || cp.targets.friction_angle_deg.is_some();
+    if fitted && cp.confinements.len() < 2 {
+        return Err(LabError::Invalid(format!(
+            "calibrate: c and φ targets need an envelope of at least two confinements, got {}",
+            cp.confinements.len()
+        )));
+    }
+    if cp.max_evals == 0 {
         return Err(LabError::Invalid(
-            "calibrate: targets must be non-zero".into(),
+            "calibrate: max_evals must be at least 1".into(),
         ));
     }
     cp.base.material.validate()?;

@@ -219,18 +219,26 @@ impl Material {
     pub fn validate(&self) -> Result<(), LabError> {
         self.ball().validate()?;
         self.bond().validate()?;
-        let ok = (0.0..=1.0).contains(&self.bond_fraction)
-            && self.radius_multiplier_min > 0.0
-            && self.radius_multiplier_min <= self.radius_multiplier_max
-            && (0.0..=1.0).contains(&self.local_damping);
-        if ok {
-            Ok(())
-        } else {
-            Err(LabError::Invalid(format!(
-                "material: bond_fraction in [0, 1], 0 < radius_multiplier_min <= max and \
-                 local_damping in [0, 1] needed, got {self:?}"
-            )))
+        let bad = |what: &str, v: f64| Err(LabError::Invalid(format!("material: {what}, got {v}")));
+        if !(0.0..=1.0).contains(&self.bond_fraction) {
+            return bad("bond_fraction must be in [0, 1]", self.bond_fraction);
         }
+        if !(self.radius_multiplier_min > 0.0 && self.radius_multiplier_min <= 1.0) {
+            return bad(
+                "radius_multiplier_min must be in (0, 1]",
+                self.radius_multiplier_min,
+            );
+        }
+        if !(self.radius_multiplier_min..=1.0).contains(&self.radius_multiplier_max) {
+            return bad(
+                "radius_multiplier_max must be in [radius_multiplier_min, 1]",
+                self.radius_multiplier_max,
+            );
+        }
+        if !(0.0..=1.0).contains(&self.local_damping) {
+            return bad("local_damping must be in [0, 1]", self.local_damping);
+        }
+        Ok(())
     }
 
     pub fn ball(&self) -> BallMaterial {

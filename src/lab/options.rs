@@ -127,9 +127,34 @@ impl LabOptions {
         set(&mut m.bond_tensile_strength, self.bond_tensile_mpa, 1e6);
         set(&mut m.bond_shear_strength, self.bond_shear_mpa, 1e6);
         set(&mut m.bond_fraction, self.bond_fraction, 1.0);
+        if !(0.0..=1.0).contains(&m.bond_fraction) {
+            return Err(bad(
+                "bond_fraction",
+                format!("must be in [0, 1], got {}", m.bond_fraction),
+            ));
+        }
         if let Some((lo, hi)) = self.bond_radius_multiplier {
+            if !((1e-6..=1.0).contains(&lo) && (lo..=1.0).contains(&hi)) {
+                return Err(bad(
+                    "bond_radius_multiplier",
+                    format!("must be LO,HI with 1e-6 <= LO <= HI <= 1, got {lo},{hi}"),
+                ));
+            }
             m.radius_multiplier_min = lo;
             m.radius_multiplier_max = hi;
+        }
+        for (field, v, lo, hi) in [
+            ("strain_rate", self.strain_rate, 0.0, 1000.0),
+            ("strain_cap_pct", self.strain_cap_pct, 0.0, 100.0),
+        ] {
+            if !(v > lo && v <= hi) {
+                return Err(bad(field, format!("must be in ({lo}, {hi}], got {v}")));
+            }
+        }
+        for (field, v) in [("radius_mm", self.radius_mm), ("height_mm", self.height_mm)] {
+            if let Some(v) = v.filter(|v| !(*v > 0.0 && *v <= 1000.0)) {
+                return Err(bad(field, format!("must be in (0, 1000] mm, got {v}")));
+            }
         }
         let k = self.bond_strength_scale;
         if k.is_nan() || k <= 0.0 {

@@ -89,12 +89,19 @@ pub fn load(arg: &str) -> Result<MaterialSection, ScenarioError> {
     of_text(&text).map_err(|e| ScenarioError::Parse(format!("{arg}: {e}")))
 }
 
-/// The `[material]` table of TOML `text` (Table 2 where it sets nothing), its preset
-/// resolved, checked as a scenario's would be.
+/// The `[material]` table of TOML `text` (Table 2 for the keys it does not set), its preset
+/// resolved, checked as a scenario's would be; a text without one is refused.
 pub fn of_text(text: &str) -> Result<MaterialSection, ScenarioError> {
     let raw: toml::Table = toml::from_str(text).map_err(|e| ScenarioError::Parse(e.to_string()))?;
     let own = match raw.get("material") {
-        None => toml::Table::new(),
+        // A file without one (a misspelt header) would silently be Table 2.
+        None => {
+            return Err(ScenarioError::Parse(
+                "no [material] table (a material file holds one, as `sanding lab calibrate` \
+                 writes it, or is a scenario file)"
+                    .into(),
+            ))
+        }
         Some(toml::Value::Table(t)) => t.clone(),
         Some(_) => return Err(ScenarioError::Parse("material: must be a table".into())),
     };
@@ -168,5 +175,9 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("frction"), "{e}");
+        let e = of_text("[materail]\nfriction = 0.5\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("no [material] table"), "{e}");
     }
 }

@@ -57,9 +57,9 @@ fn bad(key: &str, message: impl Into<String>) -> ScenarioError {
 /// What a numeric scenario key must satisfy ([`Scenario::rules`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Rule {
-    /// Finite and > 0.
+    /// > 0 and at most [`Rule::LARGEST`].
     Positive,
-    /// Finite and >= 0.
+    /// >= 0 and at most [`Rule::LARGEST`].
     NonNegative,
     /// In the closed interval [lo, hi].
     In(f64, f64),
@@ -70,12 +70,16 @@ pub enum Rule {
 }
 
 impl Rule {
+    /// The largest value a scenario key takes: far beyond any physical one, and finite
+    /// once converted to SI units (MPa and GPa to Pa).
+    pub const LARGEST: f64 = 1e100;
+
     /// The refusal of `value` for `key`, naming the allowed range; NaN fails every rule.
     pub fn check(self, key: &str, value: f64) -> Result<(), ScenarioError> {
         let v = value;
         let ok = match self {
-            Rule::Positive => v > 0.0 && v.is_finite(),
-            Rule::NonNegative => v >= 0.0 && v.is_finite(),
+            Rule::Positive => v > 0.0 && v <= Self::LARGEST,
+            Rule::NonNegative => (0.0..=Self::LARGEST).contains(&v),
             Rule::In(lo, hi) => (lo..=hi).contains(&v),
             Rule::Open(lo, hi) => v > lo && v < hi,
             Rule::AtLeast(n) => v >= n,
@@ -86,6 +90,12 @@ impl Rule {
         Err(bad(
             key,
             match self {
+                Rule::Positive if v > Self::LARGEST => {
+                    format!("must be > 0 and at most 1e100, got {v:e}")
+                }
+                Rule::NonNegative if v > Self::LARGEST => {
+                    format!("must be >= 0 and at most 1e100, got {v:e}")
+                }
                 Rule::Positive => format!("must be > 0, got {v}"),
                 Rule::NonNegative => format!("must be >= 0, got {v}"),
                 Rule::In(lo, hi) => format!("must be in [{lo}, {hi}], got {v}"),
@@ -493,8 +503,24 @@ impl Scenario {
         let mut base = self.clone();
         base.sweep = None;
         let key = sw.key.split_once('.').map_or("", |k| k.1);
-        let mut out = Vec::new();
+        let mut out: Vec<(String, Scenario)> = Vec::new();
         for v in &sw.values {
+            // Each value names its case's folder inside the run's: one path component, and
+            // one folder per value.
+            let label = value_label(v);
+            if label.is_empty() || label.contains(['/', '\\', '\0']) {
+                return Err(bad(
+                    "sweep.values",
+                    format!("{label:?} cannot name a folder: no '/', '\\' or empty values"),
+                ));
+            }
+            let folder = format!("{key}={label}");
+            if out.iter().any(|(f, _)| *f == folder) {
+                return Err(bad(
+                    "sweep.values",
+                    format!("{label:?} appears twice; each value runs into its own folder"),
+                ));
+            }
             let mut scn = base
                 .with_overrides(&[(sw.key.clone(), v.clone())])
                 .map_err(|e| match e {
@@ -506,9 +532,8 @@ impl Scenario {
                     }
                     e => e,
                 })?;
-            let label = value_label(v);
             scn.run.name = format!("{} {}={}", self.run.name, sw.key, label);
-            out.push((format!("{key}={label}"), scn));
+            out.push((folder, scn));
         }
         Ok(out)
     }
