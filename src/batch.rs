@@ -160,9 +160,24 @@ impl Batch {
         } else {
             m.base.seeds.clone()
         };
+        if let Some(s) = seeds
+            .iter()
+            .find(|&&s| seeds.iter().filter(|&&t| t == s).count() > 1)
+        {
+            return Err(err(format!("base.seeds: seed {s} appears twice")));
+        }
         let mut keys: Vec<String> = Vec::new();
         let mut runs = Vec::new();
-        for row in rows {
+        for (r, row) in rows.into_iter().enumerate() {
+            // The batch sets each run's seed from `base.seeds`; a row's own would be replaced.
+            if let Some((k, _)) = row
+                .iter()
+                .find(|(k, _)| k == "run.seed" || k == "run.seeds")
+            {
+                return Err(err(format!(
+                    "row {r}: {k:?}: seeds are set by `seeds = [...]` in [base], not by a row"
+                )));
+            }
             for (k, _) in &row {
                 if !keys.contains(k) {
                     keys.push(k.clone());

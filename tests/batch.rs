@@ -146,6 +146,11 @@ fn bad_manifests_are_refused_before_anything_runs() {
             "at least one value",
         ),
         ("[nonsense]\n", "nonsense"),
+        (
+            "[[runs]]\n\"run.seed\" = 7\n",
+            "row 0: \"run.seed\": seeds are set by",
+        ),
+        ("seeds = [1, 2, 1]\n", "base.seeds: seed 1 appears twice"),
     ] {
         let m = manifest(&dir, body);
         let out_dir = dir.join("out");

@@ -625,12 +625,15 @@ fn bad_options_are_refused_naming_the_option() {
             "at least two confinements",
         ),
     ];
+    let dir = std::env::temp_dir().join(format!("sanding-lab-bad-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
     for (args, want) in cases {
         // Not quiet, so that a specimen made before the refusal would show in the log.
         let out = std::process::Command::new(env!("CARGO_BIN_EXE_sanding"))
             .arg("lab")
             .args(*args)
             .env_remove("SANDING_QUIET")
+            .current_dir(&dir)
             .output()
             .unwrap();
         let err = String::from_utf8_lossy(&out.stderr);
@@ -643,4 +646,18 @@ fn bad_options_are_refused_naming_the_option() {
             "{args:?} made a specimen first: {err}"
         );
     }
+    // A folder that cannot take the results is refused before the test, too.
+    std::fs::write(dir.join("a-file"), "kept").unwrap();
+    let out = cli(&[
+        "lab",
+        "ucs",
+        "--small",
+        "--out",
+        &dir.join("a-file").to_string_lossy(),
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("--out"), "{err}");
+    assert!(!err.contains("[generation]"), "{err}");
+    assert_eq!(std::fs::read_to_string(dir.join("a-file")).unwrap(), "kept");
+    std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -273,12 +273,29 @@ impl Common {
             seat_stress_mpa: self.seat_stress_mpa,
             eliminate_floaters: self.eliminate_floaters,
         };
-        Ok(o.test_params(|f| format!("--{}", f.replace('_', "-")))?)
+        let p = o.test_params(|f| format!("--{}", f.replace('_', "-")))?;
+        if !self.json {
+            // The results go there after the tests: a folder that cannot take them is
+            // refused now, not after hours of loading.
+            mkdir(&self.out)?;
+            let probe = self
+                .out
+                .join(format!(".sanding-probe-{}", std::process::id()));
+            std::fs::write(&probe, b"")
+                .with_context(|| format!("--out {}: cannot write there", self.out.display()))?;
+            let _ = std::fs::remove_file(&probe);
+        }
+        Ok(p)
     }
 }
 
 fn mkdir(dir: &Path) -> anyhow::Result<()> {
-    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))
+    std::fs::create_dir_all(dir).with_context(|| format!("--out: creating {}", dir.display()))
+}
+
+/// [`sanding::fsutil::write_atomic`], its error naming the file.
+fn write_file(path: &Path, data: &[u8]) -> anyhow::Result<()> {
+    sanding::fsutil::write_atomic(path, data).with_context(|| format!("writing {}", path.display()))
 }
 
 /// Runs a lab command on a worker of its own thread pool (all cores, or `RAYON_NUM_THREADS`):
@@ -330,8 +347,8 @@ fn run_in_pool(args: LabArgs) -> anyhow::Result<()> {
                     t.bonds_broken_shear
                 ));
             }
-            sanding::fsutil::write_atomic(&out.join("envelope.csv"), csv.as_bytes())?;
-            sanding::fsutil::write_atomic(
+            write_file(&out.join("envelope.csv"), csv.as_bytes())?;
+            write_file(
                 &out.join("envelope.json"),
                 (serde_json::to_string_pretty(&env)? + "\n").as_bytes(),
             )?;
@@ -424,13 +441,13 @@ fn run_in_pool(args: LabArgs) -> anyhow::Result<()> {
             if let Some(d) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
                 mkdir(d)?;
             }
-            sanding::fsutil::write_atomic(&path, toml.as_bytes())?;
+            write_file(&path, toml.as_bytes())?;
             if a.common.json {
                 println!("{}", serde_json::to_string(&cal)?);
                 return Ok(());
             }
             mkdir(&a.common.out)?;
-            sanding::fsutil::write_atomic(
+            write_file(
                 &a.common.out.join("calibration.json"),
                 (serde_json::to_string_pretty(&cal)? + "\n").as_bytes(),
             )?;
@@ -473,7 +490,7 @@ fn specimen(a: &SpecimenArgs) -> anyhow::Result<()> {
     }
     mkdir(&c.out)?;
     let path = c.out.join("specimen.json");
-    sanding::fsutil::write_atomic(&path, (json + "\n").as_bytes())?;
+    write_file(&path, (json + "\n").as_bytes())?;
     println!(
         "{} balls, {:.1} × {:.1} mm, porosity {:.4}, coordination {:.2}, {} bonds, {:.1} % of \
          the balls without a bond, {:.1} % with fewer than three contacts; at the wall of a \
