@@ -644,6 +644,19 @@ pub fn calibrate(cp: &CalibrateParams) -> Result<Calibration, LabError> {
         .min_by(|a, b| a.objective.total_cmp(&b.objective))
         .cloned()
         .ok_or_else(|| LabError::Invalid("calibrate: no evaluation".into()))?;
+    // A search whose every test failed has found nothing: say so rather than write a
+    // material from it.
+    if s.targets
+        .iter()
+        .any(|&(k, _)| !best.measured[k].is_finite())
+    {
+        return Err(LabError::Invalid(format!(
+            "calibrate: no evaluation measured every target ({} evaluations; the best measured \
+             {:?}, NaN where its tests failed)",
+            s.evals.len(),
+            best.measured
+        )));
+    }
     let residuals = s
         .targets
         .iter()
