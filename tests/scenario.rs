@@ -867,3 +867,27 @@ fn eliminate_floaters_reaches_the_generation_and_is_written_only_when_set() {
     );
     assert!(set.to_toml().contains("eliminate_floaters = true"));
 }
+
+/// A specimen cache that cannot be a folder is refused before the preparation, and the run
+/// folder is not made.
+#[test]
+fn a_specimen_cache_that_is_a_file_is_refused_first() {
+    let dir = tmp("cache-file");
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("cache"), "kept").unwrap();
+    let out = bin()
+        .args(["run", "--preset", "demo", "--out"])
+        .arg(dir.join("run"))
+        .arg("--specimen-cache")
+        .arg(dir.join("cache"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && err.contains("--specimen-cache"),
+        "{err}"
+    );
+    assert!(!dir.join("run").exists());
+    assert_eq!(std::fs::read_to_string(dir.join("cache")).unwrap(), "kept");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

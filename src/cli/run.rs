@@ -178,6 +178,11 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
     }
     scn.validate()?;
     let out = a.out.unwrap_or_else(|| PathBuf::from("runs").join(&name));
+    if let Some(c) = &a.specimen_cache {
+        // Stored into after the preparation: a path that cannot be a folder is refused now.
+        std::fs::create_dir_all(c)
+            .with_context(|| format!("--specimen-cache {}: cannot be a folder", c.display()))?;
+    }
     quiet_stages(a.quiet);
     let opts = RunOptions {
         stop_after_iterations: a.stop_after,
