@@ -14,7 +14,8 @@ KEY (a column of summary.csv without its _mean suffix, or KEY_min / KEY_max) ove
 seeds, to 3 significant figures; `<!--f A.KEY/B.KEY-->` by the ratio of two (either may be a
 number), to 2;
 `<!--f EXPR:FMT-->` formats with the Python format FMT (for example `.0f`; `%.0f` shows a share
-in per cent). A figure the data
+in per cent). `<!--reruns-->…<!--/reruns-->` lists the re-runs checked (pilots/rerun-*.json,
+each the unconfined test of an envelope re-run by another build, which must equal it). A figure the data
 do not yet give (a reading without envelopes) is refused, naming the marker. With --check it
 writes nothing and fails if summary.csv or docs/lab.md differ from what the files give."""
 import csv
@@ -71,6 +72,19 @@ for path in sorted(glob.glob(os.path.join(here, "specimens", "*-seed*.json"))):
         "hole_wall_unbonded_share": s["hole_wall_unbonded_share"],
         "build": s.get("build", "unrecorded"),
     })
+
+# Re-runs of an envelope's unconfined test by another build (pilots/rerun-*.json): each must
+# equal that test, every field, or the study's files do not reproduce.
+reruns = []
+for path in sorted(glob.glob(os.path.join(here, "pilots", "rerun-*.json"))):
+    with open(path) as f:
+        r = json.load(f)
+    with open(os.path.join(here, r["of"])) as f:
+        env = json.load(f)
+    original = next(t for t in env["tests"] if t["confining_mpa"] == 0)
+    if r["test"] != original:
+        sys.exit(f"{os.path.relpath(path)}: differs from the unconfined test of {r['of']}")
+    reruns.append(f"{r['of']} (made by {env.get('build', 'an unrecorded build')}) by {r['build']}")
 
 SPECIMEN_KEYS = ["porosity", "coordination", "floater_share", "contact_free_share",
                  "unbonded_share", "hole_wall_unbonded_share"]
@@ -177,4 +191,7 @@ if "--docs" in sys.argv[1:] or check:
         return f"<!--f {m.group(1).strip()}-->{shown}<!--/f-->"
 
     page = re.sub(r"<!--f (.+?)-->.*?<!--/f-->", figure, page, flags=re.S)
+    page = re.sub(r"<!--reruns-->.*?<!--/reruns-->",
+                  lambda m: "<!--reruns-->" + "; ".join(reruns) + "<!--/reruns-->", page,
+                  flags=re.S)
     write(docs, page)
