@@ -574,6 +574,19 @@ fn cli_bad_input_names_the_option() {
             "--sigma must be zero or positive",
         ),
         (&["risnes", "--p0", "-1"], "--p0 must be zero or positive"),
+        // Of the right sign but infinite in Pa.
+        (
+            &["risnes", "--sigma", "1e308"],
+            "--sigma is too large (got 1e308 MPa)",
+        ),
+        (
+            &["risnes", "--points", "100000000000"],
+            "--points must be in [2, 1000000]",
+        ),
+        (
+            &["kirsch", "--r-points", "1000000", "--theta-step", "0.001"],
+            "take fewer radii or a coarser step",
+        ),
         (&["risnes", "--pi", "-1"], "--pi must be zero or positive"),
         (
             &["kirsch", "--sigma-H", "-60"],

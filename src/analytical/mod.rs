@@ -112,10 +112,13 @@ pub struct UserArg {
 }
 
 /// A number as messages print it: at most nine decimals, no float noise such as
-/// 1.0000000000000002.
+/// 1.0000000000000002; very large or small magnitudes in exponent form.
 pub fn short_number(x: f64) -> String {
     if !x.is_finite() {
         return format!("{x}");
+    }
+    if x != 0.0 && !(1e-6..1e9).contains(&x.abs()) {
+        return format!("{x:e}");
     }
     let s = format!("{x:.9}");
     let s = s.trim_end_matches('0').trim_end_matches('.');
@@ -162,6 +165,14 @@ impl InputError {
             ),
             None => format!("{} must be {rel} {other} (got {got})", a.name),
         };
+        let signed = matches!(
+            self.constraint,
+            Constraint::Positive | Constraint::NonNegative
+        );
+        if signed && a.typed.is_finite() && a.typed > 0.0 {
+            // Of the right sign as typed, so it failed by overflowing in SI units.
+            return format!("{} is too large (got {got})", a.name);
+        }
         match &self.constraint {
             Constraint::Positive => format!("{} must be positive (got {got})", a.name),
             Constraint::NonNegative => format!("{} must be zero or positive (got {got})", a.name),
