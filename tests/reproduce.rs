@@ -285,6 +285,34 @@ fn compare_refuses_empty_folders_and_run_options() {
     let _ = std::fs::remove_dir_all(&empty);
 }
 
+/// `--report-only` and `--results-table` read a reproduction: a missing folder, or one that
+/// holds no case (whose own `report.md` the report would replace), is refused.
+#[test]
+fn report_only_refuses_a_folder_without_cases() {
+    let dir = tmp("report-only");
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("report.md"), "mine").unwrap();
+    for (out, reason) in [
+        (dir.clone(), "holds no case of the reproduction"),
+        (dir.join("missing"), "no such folder"),
+    ] {
+        for flag in ["--report-only", "--results-table"] {
+            let o = std::process::Command::new(env!("CARGO_BIN_EXE_sanding"))
+                .args(["reproduce", flag, "--out"])
+                .arg(&out)
+                .output()
+                .unwrap();
+            let err = String::from_utf8_lossy(&o.stderr);
+            assert!(!o.status.success() && err.contains(reason), "{flag}: {err}");
+        }
+    }
+    assert_eq!(
+        std::fs::read_to_string(dir.join("report.md")).unwrap(),
+        "mine"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// The ensemble report's table for a case whose runs are named after the seed (the quick
 /// blocks pool two specimens, `seed=2K−1` and `seed=2K`, under ensemble seed K) matches the
 /// runs by position, so every seed's value is in each row. From the committed Castlegate

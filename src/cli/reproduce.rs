@@ -100,6 +100,16 @@ pub fn run(a: ReproduceArgs) -> anyhow::Result<()> {
              folder",
             a.out.display()
         );
+        // Its report would replace a `report.md` that is not a reproduction's.
+        let has_case = sanding::reproduce::CASES
+            .iter()
+            .any(|c| a.out.join(c.0).is_dir())
+            || !sanding::reproduce::ensemble::seed_trees(&a.out).is_empty();
+        anyhow::ensure!(
+            has_case,
+            "--out {}: holds no case of the reproduction (nor seed-K/ folders of one)",
+            a.out.display()
+        );
     }
     if a.results_table {
         let report = a.out.join("report.md");
